@@ -1,0 +1,44 @@
+"""What every tdpo_jax environment shares: config overrides and the TDPO defaults it carries.
+
+Environments are Brax envs (`brax.envs.base.Env`): pure `reset(key) -> State` and
+`step(state, action) -> State`. Every random draw is made in `reset` and stored in the state, so
+calling `reset` with the same key replays the same episode; paired DeVine rollouts rely on this.
+
+Each of our env classes has
+  * `default_config()`: a frozen dataclass of the env's own settings (dt, limits, reward targets);
+  * `tdpo_defaults`: a dict of TDPO settings for this env, keyed by the field names of
+    `tdpo_jax.TDPOConfig` / `tdpo_jax.HParams` (e.g. `horizon`, `discount`, `wasserstein_coef`),
+    derived with the appendix C.9 rule (see `scaled_tdpo_defaults`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+
+def override_config(config: Any, overrides: dict[str, Any], env_name: str = "env") -> Any:
+    """Returns `config` with `overrides` applied; an unknown field raises a ValueError naming it."""
+    valid = [f.name for f in dataclasses.fields(config)]
+    unknown = sorted(set(overrides) - set(valid))
+    if unknown:
+        raise ValueError(
+            f"unknown option(s) {unknown} for {env_name}; valid options are: {', '.join(valid)}"
+        )
+    return dataclasses.replace(config, **overrides)
+
+
+def scaled_tdpo_defaults(action_scale: float, reward_scale: float) -> dict[str, float]:
+    """TDPO coefficients for an env from its action and reward scales (appendix C.9).
+
+    The reference leg uses act_x = β = 45 N·m and rew_x = α = 75 and sets
+    C₂ = 100·α/β², max_w = 1000·β and σ₀ = 0.1·β (reference train.py:56-62). C.9 shows that
+    rescaling actions by β and rewards by α maps C → α/β²·C, δ_max → β·δ_max and σ_q → β·σ_q, so
+    the same constants carry over to any env once its β (the action scale) and α (the per-step
+    reward gap between a null and a good policy) are named.
+    """
+    return {
+        "wasserstein_coef": 100.0 * reward_scale / action_scale**2,
+        "trust_region_radius": 1000.0 * action_scale,
+        "init_exploration_std": 0.1 * action_scale,
+    }

@@ -1,0 +1,56 @@
+"""Name registry of tdpo_jax environments: `make(name, **overrides)` and `registered()`.
+
+Entries point at their class lazily ("module:Class"), so listing names never imports MuJoCo.
+A registered name is a class plus the config fields that make it that variant; user overrides
+are applied on top and validated against the class's `default_config()`.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from brax.envs.base import Env
+
+from tdpo_jax.envs.base import override_config
+
+_REGISTRY: dict[str, tuple[str, dict[str, Any]]] = {}
+
+
+def register(name: str, target: str, **variant: Any) -> None:
+    """Registers `name` as the class at `target` ("module:Class") with config fields `variant`."""
+    if name in _REGISTRY:
+        raise ValueError(f"environment {name!r} is already registered")
+    _REGISTRY[name] = (target, variant)
+
+
+def registered() -> list[str]:
+    """Names accepted by `make`, sorted."""
+    return sorted(_REGISTRY)
+
+
+def env_class(name: str) -> type:
+    """The class behind a registered name (imports its module)."""
+    _check_name(name)
+    module, _, cls = _REGISTRY[name][0].partition(":")
+    return getattr(importlib.import_module(module), cls)
+
+
+def make(name: str, **overrides: Any) -> Env:
+    """Builds the registered env `name`, with config fields replaced by `overrides`.
+
+    Raises:
+      ValueError: unknown name (the message lists the registered ones) or unknown override
+        (the message lists the env's config fields).
+    """
+    cls = env_class(name)
+    variant = _REGISTRY[name][1]
+    config = override_config(cls.default_config(), {**variant, **overrides}, env_name=name)
+    return cls(config)
+
+
+def _check_name(name: str) -> None:
+    if name not in _REGISTRY:
+        raise ValueError(
+            f"unknown environment {name!r}; registered environments are: {', '.join(registered())}"
+        )

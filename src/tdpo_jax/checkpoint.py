@@ -1,0 +1,33 @@
+"""Saving and restoring training state with orbax (the only module that imports orbax)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import jax
+import orbax.checkpoint as ocp
+
+from tdpo_jax.iteration import TrainState
+
+
+def save_train_state(path: str | Path, state: TrainState) -> Path:
+    """Writes `state` (the whole pytree: params, explorer, key, counters) to directory `path`."""
+    path = Path(path).absolute()
+    with ocp.StandardCheckpointer() as checkpointer:
+        checkpointer.save(path, jax.device_get(state), force=True)
+    return path
+
+
+def load_train_state(path: str | Path, like: TrainState) -> TrainState:
+    """Restores a state saved by `save_train_state`; `like` gives the structure, shapes, dtypes.
+
+    Raises:
+      FileNotFoundError: no checkpoint at `path`.
+    """
+    path = Path(path).absolute()
+    if not path.exists():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, like)
+    with ocp.StandardCheckpointer() as checkpointer:
+        restored = checkpointer.restore(path, abstract)
+    return jax.tree.unflatten(jax.tree.structure(like), jax.tree.leaves(restored))

@@ -1,0 +1,135 @@
+"""Command line of `python -m tdpo_jax.train` (the only module that reads argv or sets JAX flags).
+
+Every TDPO setting is a flag generated from `TDPOConfig` and `HParams` (their docstrings become the
+help), so the CLI cannot drift from the library. Unset flags take the env's `tdpo_defaults`, then
+the reference's values.
+"""
+
+from __future__ import annotations
+
+import ast
+import contextlib
+import dataclasses
+import datetime
+import io
+import json
+import sys
+import typing
+from pathlib import Path
+from typing import Annotated, Any
+
+import tyro
+
+
+@dataclasses.dataclass(frozen=True)
+class RunArgs:
+    """Train TDPO on a registered environment; writes metrics, plots and the policy to a run dir."""
+
+    env: str
+    """Registered environment name (see `python -c "import tdpo_jax.envs as e; print(e.registered())"`)."""
+    iterations: int = 100
+    """TDPO iterations to run."""
+    chunk: int = 10
+    """Iterations per jitted chunk; progress is printed and metrics written between chunks."""
+    seed: int = 0
+    """PRNG seed of the policy initialisation and of all sampling."""
+    run_dir: Path | None = None
+    """Output directory (default: runs/<env>-seed<seed>-<timestamp>)."""
+    x64: bool = False
+    """Compute in float64, as the reference does (slower on GPUs)."""
+    env_option: tuple[str, ...] = ()
+    """Environment config overrides as KEY=VALUE (e.g. --env-option dt=0.01)."""
+    checkpoint: bool = True
+    """Save the final TrainState with orbax under <run_dir>/checkpoint."""
+
+
+def _tdpo_flag_fields() -> list[tuple[str, Any, Any]]:
+    """(name, Optional[type] with help, default None) for every TDPOConfig and HParams field."""
+    from tdpo_jax.config import HParams, TDPOConfig, field_docs
+
+    fields = []
+    for cls in (TDPOConfig, HParams):
+        hints, docs = typing.get_type_hints(cls), field_docs(cls)
+        defaults = (
+            {f.name: f.default for f in dataclasses.fields(cls)}
+            if dataclasses.is_dataclass(cls) else cls._field_defaults
+        )
+        for name, hint in hints.items():
+            help_text = f"{docs.get(name, '')} Default: the env's value, else {defaults[name]!r}."
+            annotated = Annotated[hint | None, tyro.conf.arg(help=help_text)]
+            fields.append((name, annotated, dataclasses.field(default=None)))
+    return fields
+
+
+TrainArgs = dataclasses.make_dataclass(
+    "TrainArgs", _tdpo_flag_fields(), bases=(RunArgs,), frozen=True
+)
+TrainArgs.__doc__ = RunArgs.__doc__
+
+
+def parse_env_options(options: tuple[str, ...]) -> dict[str, Any]:
+    """KEY=VALUE strings → dict; values are Python literals where they parse, else strings."""
+    parsed = {}
+    for option in options:
+        key, sep, value = option.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--env-option {option!r} is not KEY=VALUE")
+        try:
+            parsed[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            parsed[key] = value
+    return parsed
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of `python -m tdpo_jax.train`; exits 2 with a message on bad input."""
+    args = tyro.cli(
+        TrainArgs, args=argv, prog="python -m tdpo_jax.train", description=RunArgs.__doc__
+    )
+    # mujoco.mjx prints "Failed to import warp" when imported (Brax imports it): we use MJX's
+    # JAX implementation, never Warp, so the line is noise on every run.
+    with contextlib.redirect_stdout(io.StringIO()):
+        import brax.envs.base  # noqa: F401
+    import jax
+
+    if args.x64:
+        jax.config.update("jax_enable_x64", True)
+    try:
+        _run(args)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(2)
+
+
+def _run(args: Any) -> None:
+    import jax
+
+    from tdpo_jax import envs
+    from tdpo_jax.config import for_env
+    from tdpo_jax.run import run_training
+
+    if args.iterations < 1 or args.chunk < 1:
+        raise ValueError(f"--iterations {args.iterations} and --chunk {args.chunk} must be ≥ 1")
+    env = envs.make(args.env, **parse_env_options(args.env_option))
+    run_fields = {f.name for f in dataclasses.fields(RunArgs)}
+    overrides = {
+        f.name: getattr(args, f.name)
+        for f in dataclasses.fields(args)
+        if f.name not in run_fields and getattr(args, f.name) is not None
+    }
+    config, hparams = for_env(env, **overrides)
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    run_dir = args.run_dir or Path("runs") / f"{args.env}-seed{args.seed}-{stamp}"
+    print(f"tdpo_jax: env {args.env} on {jax.devices()[0].platform} "
+          f"({jax.devices()[0].device_kind}), run dir {run_dir}")
+    print("config: " + json.dumps(dataclasses.asdict(config)))
+    print("hparams: " + json.dumps(hparams._asdict()))
+    run_training(
+        config, env, hparams, seed=args.seed, num_iterations=args.iterations,
+        chunk_size=args.chunk, run_dir=run_dir, env_name=args.env,
+        env_options=parse_env_options(args.env_option), save_checkpoint=args.checkpoint,
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,137 @@
+"""TDPO configuration: static settings (changing them recompiles) and traceable hyper-parameters.
+
+`TDPOConfig` holds shapes and loop lengths; `HParams` holds the floats, which are pytree leaves so
+that `jax.vmap` can sweep them together with seeds in one compile. Defaults are the reference's
+(REFERENCE_TDPO.md §1); `for_env` applies an environment's own `tdpo_defaults`.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import inspect
+import textwrap
+from typing import Any, Literal, NamedTuple
+
+PerturbationMode = Literal["reference", "coverage"]
+
+
+@dataclasses.dataclass(frozen=True)
+class TDPOConfig:
+    """Static TDPO settings. Every field changes array shapes or loop lengths: changing it recompiles."""
+
+    horizon: int = 8000
+    """T, rollout length in env steps (reference: steps_per_iteration_per_process = 2·horizon_)."""
+    num_pairs: int = 252
+    """N, DeVine (base, perturbed) pairs per iteration. The reference's 252 rows hold 126 distinct
+    pairs (REFERENCE_TDPO.md §3.3); here all N are independent."""
+    window: int = 10
+    """L, steps the constant perturbation offset is held (reference: d1)."""
+    perturbation: PerturbationMode = "reference"
+    """'reference': t ~ Geometric(1−γ) wrapped, one Gaussian offset on all action dims for L steps.
+    'coverage': Theorem 3.1: one action dim, one step, every (t, j) pair once, weighted by γ^t
+    (then num_pairs and window are ignored: N = T·dim A, L = 1)."""
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    """Policy tanh layer widths (reference: dnn actor [64, 64])."""
+    cg_max_iterations: int = 11
+    """CG budget in A-products. The reference stops once k ≥ 10 with k counted from 0, i.e. after
+    at most 11 products (stop_criterion ('iter', 10, 'eps', 1e-5))."""
+    use_sensitivity: bool = False
+    """Add (C₁/C₂)·H₁ to the CG operator (the paper's sensitivity term; reference C_wg = 0: off)."""
+    line_search: bool = True
+    """Choose the step scale by rollouts (reference: ls_num > 0). Off: take α_max (appendix C.3)."""
+    line_search_num_coefs: int = 9
+    """Number of coefficients incl. 0: c_k = e^{a·k}, a = ln(1e-5)/(n−2), k = 0..n−2, plus 0
+    (reference: ls_num = 9)."""
+    line_search_states: int = 24
+    """Common-random-number initial states each coefficient is scored on (reference: 216/9 = 24)."""
+    adaptive_exploration: bool = True
+    """Adapt σ by one Adam step on a REINFORCE objective per iteration (reference Explorer.update)."""
+
+
+class HParams(NamedTuple):
+    """Traceable float hyper-parameters (pytree leaves: vmap them for sweeps)."""
+
+    discount: float = 0.99975
+    """γ, the discount (reference: 1 − 1/horizon_)."""
+    wasserstein_coef: float = 100 * 75 / 45**2
+    """C₂, the Wasserstein penalty coefficient (reference: C_w2 = 100·rew_x/act_x² = 3.7037)."""
+    sensitivity_coef: float = 0.0
+    """C₁, the sensitivity penalty (reference: C_wg = 0); used only with use_sensitivity."""
+    trust_region_radius: float = 45000.0
+    """δ_max, trust-region radius in the ‖·‖_A norm (reference: max_w = 1000·act_x)."""
+    cg_damping: float = 2.0
+    """λ, CG damping added inside the operator (reference: identity_stabilization)."""
+    cg_residual_tol: float = 1e-5
+    """CG stops once ‖r‖ < this (reference: stop_criterion 'eps')."""
+    init_exploration_std: float = 4.5
+    """σ₀, initial perturbation std on every action dim (reference: 0.1·act_x)."""
+    explorer_lr: float = 1e-2
+    """Adam learning rate of the exploration log σ (reference: Explorer lr)."""
+
+
+_STATIC_FIELDS = {f.name for f in dataclasses.fields(TDPOConfig)}
+_FLOAT_FIELDS = set(HParams._fields)
+
+
+def for_env(env: Any, **overrides: Any) -> tuple[TDPOConfig, HParams]:
+    """Config and hyper-parameters for `env`: reference defaults < env.tdpo_defaults < overrides.
+
+    Any Brax env works; one without `tdpo_defaults` gets the reference defaults, so pass at least
+    `horizon` and `discount` for it.
+
+    Raises:
+      ValueError: an override names no field of TDPOConfig or HParams.
+    """
+    values = {**getattr(env, "tdpo_defaults", {}), **overrides}
+    unknown = sorted(set(values) - _STATIC_FIELDS - _FLOAT_FIELDS)
+    if unknown:
+        valid = ", ".join(sorted(_STATIC_FIELDS | _FLOAT_FIELDS))
+        raise ValueError(f"unknown TDPO setting(s) {unknown}; valid settings are: {valid}")
+    config = TDPOConfig(**{k: v for k, v in values.items() if k in _STATIC_FIELDS})
+    hparams = HParams(**{k: float(v) for k, v in values.items() if k in _FLOAT_FIELDS})
+    validate(config, hparams)
+    return config, hparams
+
+
+def validate(config: TDPOConfig, hparams: HParams) -> None:
+    """Raises ValueError naming the first out-of-range setting and its valid range."""
+    checks = [
+        ("horizon", config.horizon, config.horizon >= 1, "an integer ≥ 1"),
+        ("num_pairs", config.num_pairs, config.num_pairs >= 1, "an integer ≥ 1"),
+        ("window", config.window, 1 <= config.window <= config.horizon, "1 ≤ window ≤ horizon"),
+        ("perturbation", config.perturbation, config.perturbation in ("reference", "coverage"),
+         "'reference' or 'coverage'"),
+        ("cg_max_iterations", config.cg_max_iterations, config.cg_max_iterations >= 1, "≥ 1"),
+        ("line_search_num_coefs", config.line_search_num_coefs,
+         config.line_search_num_coefs >= 2, "≥ 2 (the smallest set is {1, 0})"),
+        ("line_search_states", config.line_search_states, config.line_search_states >= 1, "≥ 1"),
+        ("hidden_sizes", config.hidden_sizes,
+         len(config.hidden_sizes) >= 1 and all(w >= 1 for w in config.hidden_sizes),
+         "one or more positive widths"),
+        ("discount", hparams.discount, 0.0 < hparams.discount < 1.0, "0 < discount < 1"),
+        ("wasserstein_coef", hparams.wasserstein_coef, hparams.wasserstein_coef > 0, "> 0"),
+        ("sensitivity_coef", hparams.sensitivity_coef, hparams.sensitivity_coef >= 0, "≥ 0"),
+        ("trust_region_radius", hparams.trust_region_radius, hparams.trust_region_radius > 0,
+         "> 0"),
+        ("cg_damping", hparams.cg_damping, hparams.cg_damping >= 0, "≥ 0"),
+        ("cg_residual_tol", hparams.cg_residual_tol, hparams.cg_residual_tol >= 0, "≥ 0"),
+        ("init_exploration_std", hparams.init_exploration_std, hparams.init_exploration_std > 0,
+         "> 0"),
+        ("explorer_lr", hparams.explorer_lr, hparams.explorer_lr >= 0, "≥ 0"),
+    ]
+    for name, value, ok, valid in checks:
+        if not ok:
+            raise ValueError(f"invalid {name}={value!r}; valid: {valid}")
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """Attribute docstrings of a dataclass or NamedTuple (the string after each field), for --help."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body
+    docs = {}
+    for field, doc in zip(body, body[1:], strict=False):
+        if (isinstance(field, ast.AnnAssign) and isinstance(doc, ast.Expr)
+                and isinstance(doc.value, ast.Constant) and isinstance(doc.value.value, str)):
+            docs[field.target.id] = " ".join(doc.value.value.split())
+    return docs

@@ -1,0 +1,115 @@
+"""DeVine sampling: paired (base, perturbed) rollouts as one vmapped batch (REFERENCE_TDPO.md §3).
+
+Each pair shares a reset key, so both rollouts start from the same initial state. The perturbed
+rollout adds a constant offset to the action on a window of L steps from the branch time t_i; the
+advantage is the difference of the discounted returns from t_i (perturbed − base). Only the window
+is recorded, so memory is O(N), never O(N·T).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env
+
+from tdpo_jax.config import HParams, TDPOConfig
+from tdpo_jax.policy import Params
+from tdpo_jax.rollout import rollout
+
+
+class DeVineBatch(NamedTuple):
+    """One iteration's DeVine data; N pairs, window L."""
+
+    obs: jax.Array  # [N, L, obs]  S: the base trajectory's observations in the window
+    base_actions: jax.Array  # [N, L, act]  A_orig = μ_θ(S), recorded on the base run
+    perturbed_actions: jax.Array  # [N, L, act]  A_test, recorded on the perturbed run
+    advantage: jax.Array  # [N]  Â = Q_pert(t_i) − Q_base(t_i)
+    offset: jax.Array  # [N, act]  ε, the perturbation (explorer data)
+    branch_time: jax.Array  # [N]  t_i
+    sample_weight: jax.Array  # [N]  1 (reference); N·γ^{t_i} (coverage, Theorem 3.1)
+    base_discounted_return: jax.Array  # [N]  η of the base trajectories
+    base_undiscounted_return: jax.Array  # [N]
+    base_steps: jax.Array  # [N]  steps before done (reference: done_steps)
+
+
+def num_samples(config: TDPOConfig, action_size: int) -> tuple[int, int]:
+    """(N, L) actually used: coverage mode has N = T·dim A pairs and L = 1."""
+    if config.perturbation == "coverage":
+        return config.horizon * action_size, 1
+    return config.num_pairs, config.window
+
+
+def branch_times(key: jax.Array, num: int, discount: jax.Array, horizon: int, window: int):
+    """t = t̃ mod (T − L + 1) with t̃ ~ Geometric(1 − γ) on {1, 2, …} (xpo.py:1285-1292).
+
+    About e^{−T(1−γ)} of the mass wraps around to small t; index 0 is essentially never chosen.
+    """
+    draws = jax.random.geometric(key, 1.0 - discount, (num,), dtype=jnp.int32)
+    return jnp.mod(draws, horizon - window + 1)
+
+
+def sample(
+    env: Env,
+    params: Params,
+    log_std: jax.Array,
+    key: jax.Array,
+    config: TDPOConfig,
+    hparams: HParams,
+) -> DeVineBatch:
+    """Runs the iteration's N (base, perturbed) pairs as one vmapped batch of 2N rollouts.
+
+    Args:
+      env: any Brax env.
+      params: current policy θ.
+      log_std: [act] log σ of the perturbation (reference mode) or of its size (coverage: σ₀).
+      key: PRNG key of this iteration's sampling.
+      config, hparams: TDPO settings (horizon, num_pairs, window, perturbation, discount).
+    Returns:
+      The `DeVineBatch`.
+    """
+    action_size = env.action_size
+    num, window = num_samples(config, action_size)
+    std = jnp.exp(log_std)
+    key_time, key_noise, key_reset = jax.random.split(key, 3)
+    if config.perturbation == "coverage":
+        # Theorem 3.1: every (t, j) once, a'_t − a_t = σ e_j for one step, one fixed initial state.
+        times = jnp.repeat(jnp.arange(config.horizon, dtype=jnp.int32), action_size)
+        dims = jnp.tile(jnp.arange(action_size), config.horizon)
+        offsets = jax.nn.one_hot(dims, action_size, dtype=std.dtype) * std
+        reset_keys = jnp.broadcast_to(key_reset, (num, *key_reset.shape))
+        weights = num * hparams.discount ** times.astype(std.dtype)
+    else:
+        # reference: one N(0, I) draw per pair scaled by σ, on all action dims at once, held L steps
+        times = branch_times(key_time, num, hparams.discount, config.horizon, window)
+        offsets = jax.random.normal(key_noise, (num, action_size), std.dtype) * std
+        reset_keys = jax.random.split(key_reset, num)
+        weights = jnp.ones((num,), std.dtype)
+
+    def run(reset_key, branch_time, offset):
+        return rollout(
+            env, params, reset_key, horizon=config.horizon, discount=hparams.discount,
+            branch_time=branch_time, offset=offset, window=window,
+        )
+
+    # Base and perturbed runs in one batch of 2N lanes: a base run is a perturbed run with ε = 0.
+    results = jax.vmap(run)(
+        jnp.concatenate([reset_keys, reset_keys]),
+        jnp.concatenate([times, times]),
+        jnp.concatenate([jnp.zeros_like(offsets), offsets]),
+    )
+    base = jax.tree.map(lambda x: x[:num], results)
+    pert = jax.tree.map(lambda x: x[num:], results)
+    return DeVineBatch(
+        obs=base.window_obs,
+        base_actions=base.window_actions,
+        perturbed_actions=pert.window_actions,
+        advantage=pert.branch_return - base.branch_return,
+        offset=offsets,
+        branch_time=times,
+        sample_weight=weights,
+        base_discounted_return=base.discounted_return,
+        base_undiscounted_return=base.undiscounted_return,
+        base_steps=base.steps,
+    )

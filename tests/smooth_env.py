@@ -1,0 +1,53 @@
+"""A smooth, deterministic pure-JAX Brax env for tests (no clipping, no wrap-around).
+
+Two coupled damped pendulums q ∈ R², torques u ∈ R², explicit Euler; reward −(‖q‖² + 0.1‖v‖² +
+0.01‖u‖²). With `fixed_init` the initial state ignores the key, which Theorem 3.1 needs.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env, State
+
+
+class SmoothOscillator(Env):
+    def __init__(self, horizon: int = 20, dt: float = 0.05, fixed_init: bool = True):
+        self.horizon, self.dt, self.fixed_init = horizon, dt, fixed_init
+
+    @property
+    def tdpo_defaults(self) -> dict:
+        return {"horizon": self.horizon, "discount": 0.95}
+
+    def reset(self, rng: jax.Array) -> State:
+        if self.fixed_init:
+            q = jnp.array([0.6, -0.4])
+            v = jnp.array([0.1, 0.2])
+        else:
+            q = jax.random.uniform(rng, (2,), minval=-1.0, maxval=1.0)
+            v = jnp.zeros(2)
+        zero = jnp.zeros(())
+        return State(pipeline_state=(q, v, jnp.zeros((), jnp.int32)), obs=jnp.concatenate([q, v]),
+                     reward=zero, done=zero, metrics={}, info={})
+
+    def step(self, state: State, action: jax.Array) -> State:
+        q, v, t = state.pipeline_state
+        reward = -(jnp.sum(q**2) + 0.1 * jnp.sum(v**2) + 0.01 * jnp.sum(action**2))
+        coupling = 0.3 * jnp.array([q[1] - q[0], q[0] - q[1]])
+        v = v + self.dt * (-jnp.sin(q) - 0.1 * v + coupling + action)
+        q = q + self.dt * v
+        done = (t + 1 >= self.horizon).astype(q.dtype)
+        return state.replace(pipeline_state=(q, v, t + 1), obs=jnp.concatenate([q, v]),
+                             reward=reward, done=done)
+
+    @property
+    def observation_size(self) -> int:
+        return 4
+
+    @property
+    def action_size(self) -> int:
+        return 2
+
+    @property
+    def backend(self) -> str:
+        return "jax"
