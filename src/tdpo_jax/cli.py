@@ -8,10 +8,8 @@ the reference's values.
 from __future__ import annotations
 
 import ast
-import contextlib
 import dataclasses
 import datetime
-import io
 import json
 import sys
 import typing
@@ -86,10 +84,6 @@ def main(argv: list[str] | None = None) -> None:
     args = tyro.cli(
         TrainArgs, args=argv, prog="python -m tdpo_jax.train", description=RunArgs.__doc__
     )
-    # mujoco.mjx prints "Failed to import warp" when imported (Brax imports it): we use MJX's
-    # JAX implementation, never Warp, so the line is noise on every run.
-    with contextlib.redirect_stdout(io.StringIO()):
-        import brax.envs.base  # noqa: F401
     import jax
 
     if args.x64:

@@ -1,0 +1,231 @@
+"""Evaluate a saved policy on a registered env: `python -m tdpo_jax.evaluate --env leg --policy F`.
+
+The score is the reference's headline metric, the normalised discounted payoff
+(1−γ)/(1−γ^T) · mean_i Σ_{t<T} γ^t r_t (REFERENCE_TDPO.md §8), over a fixed, seed-determined set
+of initial states: reset keys `jax.random.split(PRNGKey(seed), episodes)`, all episodes in one
+vmapped `rollout`. Optionally writes the numbers as JSON and plots one episode (the first key).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import tyro
+from brax.envs.base import Env
+
+from tdpo_jax.policy import Params, load_policy, policy_shapes
+from tdpo_jax.rollout import RolloutResult, record_trajectory, rollout
+
+
+def evaluate_policy(
+    env: Env,
+    params: Params,
+    key: jax.Array,
+    episodes: int,
+    horizon: int,
+    discount: float,
+) -> dict[str, float | int]:
+    """Greedy rollouts of μ_θ from `episodes` initial states; payoff and return statistics.
+
+    Args:
+      env: any Brax env with `reset`/`step` (not auto-reset).
+      params: policy parameters (`tdpo_jax.policy` layout).
+      key: the reset keys are `jax.random.split(key, episodes)`.
+      episodes: number of initial states N ≥ 1.
+      horizon: T, rollout length (static).
+      discount: γ.
+    Returns:
+      `normalized_discounted_payoff` (mean over episodes of (1−γ)/(1−γ^T)·Σγ^t r_t) and
+      `undiscounted_return` (mean Σ r_t), each with `_std`, `_min`, `_max` over episodes, plus
+      `episodes`, `horizon`, `discount`.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be ≥ 1, got {episodes}")
+    keys = jax.random.split(key, episodes)
+    result = _batched_rollout(env, horizon, params, keys, discount)
+    # γ = 1 (an undiscounted average) is the limit (1−γ)/(1−γ^T) → 1/T.
+    scale = 1.0 / horizon if discount == 1.0 else (1.0 - discount) / (1.0 - discount**horizon)
+    per_episode = {
+        "normalized_discounted_payoff": scale * np.asarray(result.discounted_return, np.float64),
+        "undiscounted_return": np.asarray(result.undiscounted_return, np.float64),
+    }
+    stats: dict[str, float | int] = {}
+    for name, values in per_episode.items():
+        stats[name] = float(values.mean())
+        stats[f"{name}_std"] = float(values.std())
+        stats[f"{name}_min"] = float(values.min())
+        stats[f"{name}_max"] = float(values.max())
+    stats.update(episodes=episodes, horizon=horizon, discount=float(discount))
+    return stats
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _batched_rollout(
+    env: Env, horizon: int, params: Params, keys: jax.Array, discount: jax.Array
+) -> RolloutResult:
+    # params and γ are traced, so evaluating another policy on the same env reuses the compile.
+    return jax.vmap(lambda k: rollout(env, params, k, horizon=horizon, discount=discount))(keys)
+
+
+def plot_episode(env: Env, params: Params, key: jax.Array, horizon: int, path: str | Path) -> Path:
+    """Plots one greedy episode from `env.reset(key)` as a PNG at `path`.
+
+    Envs whose metrics hold the leg's physics keys (`theta_hip`, …) get joint angles, torques,
+    heights and reward terms; any other env gets its observations, actions and reward.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    states, actions = jax.jit(lambda k: record_trajectory(env, params, k, horizon))(key)
+    metrics = {name: np.asarray(value) for name, value in states.metrics.items()}
+    rate = getattr(getattr(env, "config", None), "outer_rate", None)
+    time = np.arange(horizon) / rate if rate else np.arange(horizon)
+    reward, actions = np.asarray(states.reward), np.asarray(actions)
+    if "theta_hip" in metrics:
+        fig = _leg_figure(plt, time, metrics, actions, reward)
+    else:
+        fig = _generic_figure(plt, time, np.asarray(states.obs), actions, reward)
+    for ax in fig.axes:
+        ax.set_xlabel("time (s)" if rate else "step")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def _leg_figure(plt: Any, time: np.ndarray, m: dict, actions: np.ndarray, reward: np.ndarray):
+    fig, axes = plt.subplots(2, 2, figsize=(13, 7.5))
+    ax = axes[0, 0]
+    ax.plot(time, m["theta_hip"], label="θ hip")
+    ax.plot(time, m["theta_knee"], label="θ knee")
+    ax.set_ylabel("joint angle (rad)")
+    ax = axes[0, 1]
+    for j, joint in enumerate(("hip", "knee")):
+        line = ax.plot(time, m[f"torque_{joint}"], label=f"applied {joint}")[0]
+        ax.plot(time, actions[:, j], ls=":", color=line.get_color(), label=f"command {joint}")
+    ax.set_ylabel("torque (N·m)")
+    ax = axes[1, 0]
+    for site in ("hip", "knee", "foot"):
+        ax.plot(time, m[f"{site}_z"], label=f"{site} z")
+    ax.plot(time, m["foot_x"], ls="--", label="foot x")
+    ax.set_ylabel("position (m)")
+    ax = axes[1, 1]
+    ax.plot(time, reward, color="k", lw=1.5, label="reward")
+    for name in sorted(k for k in m if k.startswith("reward/")):
+        if np.any(m[name] != 0):
+            ax.plot(time, m[name], lw=0.8, label=name.removeprefix("reward/"))
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_ylabel("reward and its terms (symlog)")
+    for ax in axes.flat:
+        ax.legend(fontsize=7, loc="best")
+    return fig
+
+
+def _generic_figure(plt: Any, time: np.ndarray, obs: np.ndarray, actions, reward: np.ndarray):
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
+    for j in range(obs.shape[-1]):
+        axes[0].plot(time, obs[:, j], label=f"obs[{j}]")
+    axes[0].set_ylabel("observation")
+    for j in range(actions.shape[-1]):
+        axes[1].plot(time, actions[:, j], label=f"action[{j}]")
+    axes[1].set_ylabel("action")
+    axes[2].plot(time, reward)
+    axes[2].set_ylabel("reward")
+    for ax in axes[:2]:
+        ax.legend(fontsize=7)
+    return fig
+
+
+@dataclasses.dataclass(frozen=True)
+class EvaluateArgs:
+    """Evaluate a saved policy (.npz, ours or a reference agent) on a registered environment."""
+
+    env: str
+    """Registered environment name (any: leg, pendulum, …)."""
+    policy: Path
+    """Policy .npz with PyTorch-layout keys (fc1.weight, …), as `tdpo_jax.policy.save_policy`."""
+    episodes: int = 64
+    """Number of initial states (reset keys split from PRNGKey(seed))."""
+    seed: int = 0
+    """Seed of the initial states."""
+    horizon: int | None = None
+    """Rollout length T (default: the env's tdpo_defaults['horizon'])."""
+    discount: float | None = None
+    """Discount γ of the payoff (default: the env's tdpo_defaults['discount'])."""
+    json: Path | None = None
+    """Write the results as JSON here."""
+    plot: Path | None = None
+    """Save a trajectory plot (PNG) of the first episode here."""
+    x64: bool = False
+    """Compute in float64, as the reference does."""
+    env_option: tuple[str, ...] = ()
+    """Environment config overrides as KEY=VALUE (e.g. --env-option solver_iterations=100)."""
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of `python -m tdpo_jax.evaluate`; exits 2 with a message on bad input."""
+    args = tyro.cli(
+        EvaluateArgs, args=argv, prog="python -m tdpo_jax.evaluate",
+        description=EvaluateArgs.__doc__,
+    )  # fmt: skip
+    if args.x64:
+        jax.config.update("jax_enable_x64", True)
+    try:
+        results = _run(args)
+    except (ValueError, FileNotFoundError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(2)
+    print(json.dumps(results, indent=2))
+
+
+def _run(args: EvaluateArgs) -> dict[str, Any]:
+    from tdpo_jax import envs
+    from tdpo_jax.cli import parse_env_options
+
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be ≥ 1, got {args.episodes}")
+    if not args.policy.is_file():
+        raise FileNotFoundError(f"policy file {str(args.policy)!r} does not exist")
+    env = envs.make(args.env, **parse_env_options(args.env_option))
+    params = load_policy(args.policy)
+    obs_size, action_size, _ = policy_shapes(params)
+    if (obs_size, action_size) != (env.observation_size, env.action_size):
+        raise ValueError(
+            f"policy maps {obs_size} → {action_size} but {args.env} has observation size "
+            f"{env.observation_size} and action size {env.action_size}"
+        )
+    defaults = getattr(env, "tdpo_defaults", {})
+    horizon = args.horizon or defaults.get("horizon")
+    discount = args.discount if args.discount is not None else defaults.get("discount")
+    if horizon is None or discount is None:
+        raise ValueError(f"{args.env} has no tdpo_defaults: pass --horizon and --discount")
+    if horizon < 1 or not 0.0 < discount <= 1.0:
+        raise ValueError(f"need horizon ≥ 1 and 0 < discount ≤ 1, got {horizon}, {discount}")
+    dtype = jnp.zeros(()).dtype
+    params = jax.tree.map(lambda x: x.astype(dtype), params)
+    key = jax.random.PRNGKey(args.seed)
+    results: dict[str, Any] = {"env": args.env, "policy": str(args.policy), "seed": args.seed}
+    results.update(evaluate_policy(env, params, key, args.episodes, horizon, discount))
+    results["dtype"] = str(dtype)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(results, indent=2) + "\n")
+    if args.plot:
+        args.plot.parent.mkdir(parents=True, exist_ok=True)
+        plot_episode(env, params, jax.random.split(key, args.episodes)[0], horizon, args.plot)
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,62 @@
+"""The command line as a user runs it: --help, a tiny end-to-end run, clear errors."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from tdpo_jax.policy import load_policy
+
+
+def train_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "tdpo_jax.train", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=600)
+
+
+def test_help_documents_every_option_with_its_default():
+    result = train_cli("--help")
+    assert result.returncode == 0
+    for flag in ("--env", "--iterations", "--x64", "--num-pairs", "--wasserstein-coef",
+                 "--cg-damping", "--line-search-states", "--perturbation"):
+        assert flag in result.stdout
+    assert "default: 100" in result.stdout  # --iterations
+    assert "else 2.0" in result.stdout  # --cg-damping's reference default
+
+
+def test_tiny_end_to_end_run(tmp_path):
+    run_dir = tmp_path / "run"
+    result = train_cli("--env", "pendulum", "--iterations", "3", "--chunk", "2",
+                       "--horizon", "20", "--num-pairs", "4", "--line-search-states", "2",
+                       "--run-dir", str(run_dir))
+    assert result.returncode == 0, result.stderr
+    assert "payoff" in result.stdout and "done: 3 iterations" in result.stdout
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    assert [row["iteration"] for row in rows] == [1, 2, 3]
+    assert rows[-1]["env_steps"] == 3 * (2 * 4 + 9 * 2) * 20
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["final_normalized_payoff"] == rows[-1]["normalized_payoff"]
+    config = json.loads((run_dir / "config.json").read_text())
+    assert config["config"]["horizon"] == 20 and config["env"] == "pendulum"
+    params = load_policy(run_dir / "policy.npz")
+    assert params["fc1"]["weight"].shape == (64, 3)
+    assert np.all(np.isfinite(params["fc3_mu"]["weight"]))
+    assert (run_dir / "learning_curve.png").stat().st_size > 0
+    assert (run_dir / "checkpoint").is_dir()
+
+
+def test_unknown_env_is_a_clear_error():
+    result = train_cli("--env", "nope", "--iterations", "1")
+    assert result.returncode != 0
+    assert "unknown environment 'nope'" in result.stderr
+    assert "pendulum_nlr_v1" in result.stderr  # the valid names are listed
+
+
+def test_invalid_options_are_clear_errors():
+    bogus = train_cli("--env", "pendulum", "--bogus-flag", "1")
+    assert bogus.returncode != 0 and "bogus-flag" in bogus.stderr
+    bad_value = train_cli("--env", "pendulum", "--discount", "1.5")
+    assert bad_value.returncode == 2
+    assert "invalid discount=1.5" in bad_value.stderr and "0 < discount < 1" in bad_value.stderr
+    bad_env_option = train_cli("--env", "pendulum", "--env-option", "nosuch=3")
+    assert bad_env_option.returncode == 2 and "nosuch" in bad_env_option.stderr

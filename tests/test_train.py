@@ -1,0 +1,96 @@
+"""The jitted iteration and sweeps: traces once, seeds differ, bit-for-bit reproducible, vmaps."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from smooth_env import SmoothOscillator
+
+from tdpo_jax import counter
+from tdpo_jax.config import for_env
+from tdpo_jax.iteration import init_train_state, steps_per_iteration
+from tdpo_jax.train import fit, make_chunk, make_train
+
+SMALL = dict(num_pairs=8, window=2, line_search_states=3, init_exploration_std=0.3,
+             wasserstein_coef=1.0, trust_region_radius=100.0)
+
+
+class CountingEnv(SmoothOscillator):
+    """Counts how often `step` is traced (a Python side effect runs only while tracing)."""
+
+    traces = 0
+
+    def step(self, state, action):
+        CountingEnv.traces += 1
+        return super().step(state, action)
+
+
+def test_jitted_chunk_traces_once_across_chunks():
+    env = CountingEnv(horizon=10, fixed_init=False)
+    config, hparams = for_env(env, **SMALL)
+    chunk = jax.jit(make_chunk(config, env, 2))
+    hparams = jax.tree.map(jnp.asarray, hparams)
+    state = init_train_state(config, env, jax.random.PRNGKey(0), hparams)
+    state, _ = chunk(state, hparams)
+    traced = CountingEnv.traces
+    assert traced > 0
+    for _ in range(3):
+        state, _ = chunk(state, hparams)
+    assert CountingEnv.traces == traced
+    assert int(state.iteration) == 8
+
+
+def test_fit_compiles_one_chunk_and_counts_steps(tmp_path):
+    env = SmoothOscillator(horizon=10, fixed_init=False)
+    config, hparams = for_env(env, **SMALL)
+    lines = []
+    state, rows = fit(config, env, hparams, jax.random.PRNGKey(0), 6, chunk_size=2,
+                      metrics_path=tmp_path / "m.jsonl", log=lines.append)
+    assert sum("compiled" in line for line in lines) == 1
+    assert [row["iteration"] for row in rows] == [1, 2, 3, 4, 5, 6]
+    per_iteration = steps_per_iteration(config, env.action_size)
+    assert per_iteration == (2 * 8 + 9 * 3) * 10
+    assert counter.to_int(state.env_steps) == 6 * per_iteration
+    assert counter.to_int(state.counted_steps) == 6 * 8 * 10
+    assert len((tmp_path / "m.jsonl").read_text().splitlines()) == 6
+
+
+def test_counter_is_64_bit():
+    c = counter.add(counter.zero_counter(), 2**32 - 5)
+    c = counter.add(c, 10)
+    assert counter.to_int(c) == 2**32 + 5
+    c = jax.jit(lambda c: counter.add(counter.add(c, 2**31), 2**31))(c)
+    assert counter.to_int(c) == 2**33 + 5
+    with pytest.raises(ValueError, match="amount"):
+        counter.add(c, 2**32)
+
+
+def run(keys, hparams, env, config, iterations=3):
+    return jax.jit(jax.vmap(make_train(config, env, iterations)))(keys, hparams)
+
+
+def test_seeds_differ_and_same_seed_reproduces_bit_for_bit():
+    env = SmoothOscillator(horizon=12, fixed_init=False)
+    config, hparams = for_env(env, **SMALL)
+    batched = jax.tree.map(lambda h: jnp.full((2,), h, jnp.float32), hparams)
+    keys = jnp.stack([jax.random.PRNGKey(1), jax.random.PRNGKey(2)])
+    _, first = run(keys, batched, env, config)
+    _, again = run(keys, batched, env, config)
+    for a, b in zip(jax.tree.leaves(first), jax.tree.leaves(again), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(first.normalized_payoff[0], first.normalized_payoff[1])
+
+
+def test_hyperparameter_sweep_in_one_program_matches_single_runs():
+    env = SmoothOscillator(horizon=12, fixed_init=False)
+    config, hparams = for_env(env, **SMALL)
+    coefs = jnp.array([0.5, 0.5, 5.0, 5.0])
+    batched = jax.tree.map(lambda h: jnp.full((4,), h, jnp.float32), hparams)
+    batched = batched._replace(wasserstein_coef=coefs)
+    keys = jnp.stack([jax.random.PRNGKey(s) for s in (0, 1, 0, 1)])
+    _, metrics = run(keys, batched, env, config)
+    # Same seed, different C₂ ⇒ different steps; each lane equals its run on its own.
+    assert not np.allclose(metrics.max_step_scale[0], metrics.max_step_scale[2])
+    _, single = jax.jit(make_train(config, env, 3))(keys[2], hparams._replace(wasserstein_coef=5.0))
+    np.testing.assert_allclose(metrics.normalized_payoff[2], single.normalized_payoff, rtol=1e-5)
+    np.testing.assert_allclose(metrics.max_step_scale[2], single.max_step_scale, rtol=1e-4)
