@@ -1,8 +1,8 @@
 """tdpo_jax environments: Brax envs with pure `reset(key)` / `step(state, action)`.
 
-    >>> from tdpo_jax import envs
-    >>> env = envs.make("pendulum_nlr_v1")
-    >>> envs.registered()[:3]
+>>> from tdpo_jax import envs
+>>> env = envs.make("pendulum_nlr_v1")
+>>> envs.registered()[:3]
 """
 
 from tdpo_jax.envs import _names  # noqa: F401  (fills the registry)

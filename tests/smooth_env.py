@@ -27,8 +27,14 @@ class SmoothOscillator(Env):
             q = jax.random.uniform(rng, (2,), minval=-1.0, maxval=1.0)
             v = jnp.zeros(2)
         zero = jnp.zeros(())
-        return State(pipeline_state=(q, v, jnp.zeros((), jnp.int32)), obs=jnp.concatenate([q, v]),
-                     reward=zero, done=zero, metrics={}, info={})
+        return State(
+            pipeline_state=(q, v, jnp.zeros((), jnp.int32)),
+            obs=jnp.concatenate([q, v]),
+            reward=zero,
+            done=zero,
+            metrics={},
+            info={},
+        )
 
     def step(self, state: State, action: jax.Array) -> State:
         q, v, t = state.pipeline_state
@@ -37,8 +43,9 @@ class SmoothOscillator(Env):
         v = v + self.dt * (-jnp.sin(q) - 0.1 * v + coupling + action)
         q = q + self.dt * v
         done = (t + 1 >= self.horizon).astype(q.dtype)
-        return state.replace(pipeline_state=(q, v, t + 1), obs=jnp.concatenate([q, v]),
-                             reward=reward, done=done)
+        return state.replace(
+            pipeline_state=(q, v, t + 1), obs=jnp.concatenate([q, v]), reward=reward, done=done
+        )
 
     @property
     def observation_size(self) -> int:

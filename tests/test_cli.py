@@ -10,15 +10,28 @@ from tdpo_jax.policy import load_policy
 
 
 def train_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "tdpo_jax.train", *args], capture_output=True,
-                          text=True, cwd=cwd, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "tdpo_jax.train", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
+    )
 
 
 def test_help_documents_every_option_with_its_default():
     result = train_cli("--help")
     assert result.returncode == 0
-    for flag in ("--env", "--iterations", "--x64", "--num-pairs", "--wasserstein-coef",
-                 "--cg-damping", "--line-search-states", "--perturbation"):
+    for flag in (
+        "--env",
+        "--iterations",
+        "--x64",
+        "--num-pairs",
+        "--wasserstein-coef",
+        "--cg-damping",
+        "--line-search-states",
+        "--perturbation",
+    ):
         assert flag in result.stdout
     assert "default: 100" in result.stdout  # --iterations
     assert "else 2.0" in result.stdout  # --cg-damping's reference default
@@ -26,9 +39,22 @@ def test_help_documents_every_option_with_its_default():
 
 def test_tiny_end_to_end_run(tmp_path):
     run_dir = tmp_path / "run"
-    result = train_cli("--env", "pendulum", "--iterations", "3", "--chunk", "2",
-                       "--horizon", "20", "--num-pairs", "4", "--line-search-states", "2",
-                       "--run-dir", str(run_dir))
+    result = train_cli(
+        "--env",
+        "pendulum",
+        "--iterations",
+        "3",
+        "--chunk",
+        "2",
+        "--horizon",
+        "20",
+        "--num-pairs",
+        "4",
+        "--line-search-states",
+        "2",
+        "--run-dir",
+        str(run_dir),
+    )
     assert result.returncode == 0, result.stderr
     assert "payoff" in result.stdout and "done: 3 iterations" in result.stdout
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]

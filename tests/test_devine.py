@@ -28,8 +28,9 @@ def log_std(hparams, size=2):
 
 def test_zero_perturbation_gives_exactly_zero_advantage(setup):
     env, params, config, hparams = setup
-    batch = devine.sample(env, params, jnp.full((2,), -jnp.inf), jax.random.PRNGKey(1), config,
-                          hparams)
+    batch = devine.sample(
+        env, params, jnp.full((2,), -jnp.inf), jax.random.PRNGKey(1), config, hparams
+    )
     assert jnp.all(batch.offset == 0)
     assert jnp.all(batch.advantage == 0.0)
     assert jnp.all(sample_weights(batch) == 0.0)
@@ -43,17 +44,24 @@ def test_vmapped_branch_equals_single_branch(setup):
     batch = devine.sample(env, params, log_std(hparams), key, config, hparams)
     reset_keys = jax.random.split(jax.random.split(key, 3)[2], config.num_pairs)
     for i in (0, 7, 15):
-        kwargs = dict(horizon=config.horizon, discount=hparams.discount,
-                      branch_time=batch.branch_time[i], window=config.window)
+        kwargs = dict(
+            horizon=config.horizon,
+            discount=hparams.discount,
+            branch_time=batch.branch_time[i],
+            window=config.window,
+        )
         base = rollout(env, params, reset_keys[i], **kwargs)
         pert = rollout(env, params, reset_keys[i], offset=batch.offset[i], **kwargs)
-        np.testing.assert_allclose(pert.branch_return - base.branch_return, batch.advantage[i],
-                                   rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(
+            pert.branch_return - base.branch_return, batch.advantage[i], rtol=1e-12, atol=1e-12
+        )
         np.testing.assert_allclose(base.window_obs, batch.obs[i], rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(pert.window_actions, batch.perturbed_actions[i], rtol=1e-12,
-                                   atol=1e-12)
-        np.testing.assert_allclose(base.discounted_return, batch.base_discounted_return[i],
-                                   rtol=1e-12)
+        np.testing.assert_allclose(
+            pert.window_actions, batch.perturbed_actions[i], rtol=1e-12, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            base.discounted_return, batch.base_discounted_return[i], rtol=1e-12
+        )
 
 
 def test_base_and_perturbed_coincide_before_branch_time(setup):
@@ -73,14 +81,14 @@ def test_base_and_perturbed_coincide_before_branch_time(setup):
     base = rollout(env, params, key, **full)
     pert = rollout(env, params, key, offset=offset, **full)
     np.testing.assert_array_equal(base.window_obs[0], pert.window_obs[0])
-    np.testing.assert_allclose(pert.window_actions[0] - base.window_actions[0], offset,
-                               rtol=1e-12)
+    np.testing.assert_allclose(pert.window_actions[0] - base.window_actions[0], offset, rtol=1e-12)
 
 
 def test_branch_times_follow_the_wrapped_geometric_law(x64):
     discount, horizon, window = 0.99, 5000, 10
-    times = devine.branch_times(jax.random.PRNGKey(0), 200_000, jnp.asarray(discount), horizon,
-                                window)
+    times = devine.branch_times(
+        jax.random.PRNGKey(0), 200_000, jnp.asarray(discount), horizon, window
+    )
     assert int(times.min()) >= 0 and int(times.max()) <= horizon - window
     # Without wrap-around (T ≫ 1/(1−γ)) the mean of t̃ ∈ {1, 2, …} is 1/(1−γ) = 100.
     assert abs(float(times.mean()) - 100.0) < 1.5
@@ -98,9 +106,12 @@ def test_coverage_mode_covers_every_step_and_dimension(setup):
     env, params, _, hparams = setup
     config, hparams = for_env(env, perturbation="coverage", init_exploration_std=1e-3)
     batch = devine.sample(env, params, log_std(hparams), jax.random.PRNGKey(4), config, hparams)
-    pairs = {(int(t), int(jnp.argmax(jnp.abs(o)))) for t, o in zip(batch.branch_time,
-                                                                    batch.offset, strict=True)}
+    pairs = {
+        (int(t), int(jnp.argmax(jnp.abs(o))))
+        for t, o in zip(batch.branch_time, batch.offset, strict=True)
+    }
     assert pairs == {(t, j) for t in range(config.horizon) for j in range(2)}
     assert jnp.all(jnp.count_nonzero(batch.offset, axis=1) == 1)
-    np.testing.assert_allclose(batch.sample_weight,
-                               batch.advantage.size * hparams.discount ** batch.branch_time)
+    np.testing.assert_allclose(
+        batch.sample_weight, batch.advantage.size * hparams.discount**batch.branch_time
+    )

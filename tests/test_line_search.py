@@ -49,14 +49,16 @@ def test_line_search_on_rollouts(x64, sign):
 
     # Along +gradient some step helps; along −gradient every step hurts, so c = 0 must win.
     keys = jax.random.split(key, 6)
-    grad = ravel_pytree(jax.grad(lambda p: jnp.mean(jax.vmap(lambda k: payoff(p, k))(keys)))(
-        params))[0]
+    grad = ravel_pytree(
+        jax.grad(lambda p: jnp.mean(jax.vmap(lambda k: payoff(p, k))(keys)))(params)
+    )[0]
     direction = sign * grad / jnp.linalg.norm(grad)
     new_params, info = line_search(env, params, direction, jnp.asarray(1.0), key, config, hparams)
     means = info.payoffs.mean(axis=1)
     # c = 0 is the current policy scored on the same states as every other candidate.
-    np.testing.assert_allclose(info.payoffs[0], jax.vmap(lambda k: payoff(params, k))(keys),
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        info.payoffs[0], jax.vmap(lambda k: payoff(params, k))(keys), rtol=1e-12
+    )
     assert means[info.best_index] >= means[0]
     if sign > 0:
         assert float(info.best_coef) > 0

@@ -11,8 +11,14 @@ from tdpo_jax.config import for_env
 from tdpo_jax.iteration import init_train_state, steps_per_iteration
 from tdpo_jax.train import fit, make_chunk, make_train
 
-SMALL = dict(num_pairs=8, window=2, line_search_states=3, init_exploration_std=0.3,
-             wasserstein_coef=1.0, trust_region_radius=100.0)
+SMALL = dict(
+    num_pairs=8,
+    window=2,
+    line_search_states=3,
+    init_exploration_std=0.3,
+    wasserstein_coef=1.0,
+    trust_region_radius=100.0,
+)
 
 
 class CountingEnv(SmoothOscillator):
@@ -44,8 +50,16 @@ def test_fit_compiles_one_chunk_and_counts_steps(tmp_path):
     env = SmoothOscillator(horizon=10, fixed_init=False)
     config, hparams = for_env(env, **SMALL)
     lines = []
-    state, rows = fit(config, env, hparams, jax.random.PRNGKey(0), 6, chunk_size=2,
-                      metrics_path=tmp_path / "m.jsonl", log=lines.append)
+    state, rows = fit(
+        config,
+        env,
+        hparams,
+        jax.random.PRNGKey(0),
+        6,
+        chunk_size=2,
+        metrics_path=tmp_path / "m.jsonl",
+        log=lines.append,
+    )
     assert sum("compiled" in line for line in lines) == 1
     assert [row["iteration"] for row in rows] == [1, 2, 3, 4, 5, 6]
     per_iteration = steps_per_iteration(config, env.action_size)

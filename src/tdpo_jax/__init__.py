@@ -1,9 +1,9 @@
 """tdpo_jax: Truly Deterministic Policy Optimization as one compiled JAX program.
 
-    from tdpo_jax import envs, config, train
-    env = envs.make("pendulum_nlr_v1")
-    cfg, hparams = config.for_env(env)
-    state, rows = train.fit(cfg, env, hparams, jax.random.PRNGKey(0), num_iterations=100)
+from tdpo_jax import envs, config, train
+env = envs.make("pendulum_nlr_v1")
+cfg, hparams = config.for_env(env)
+state, rows = train.fit(cfg, env, hparams, jax.random.PRNGKey(0), num_iterations=100)
 """
 
 import contextlib as _contextlib
@@ -25,11 +25,33 @@ from tdpo_jax.iteration import (  # noqa: E402
 )
 from tdpo_jax.policy import apply_policy, init_policy, load_policy, save_policy  # noqa: E402
 from tdpo_jax.surrogate import devine_gradient  # noqa: E402
-from tdpo_jax.train import fit, make_train  # noqa: E402
 
 __all__ = [
-    "CGInfo", "DeVineBatch", "HParams", "IterationMetrics", "TDPOConfig", "TrainState",
-    "apply_policy", "conjugate_gradient", "devine_gradient", "fit", "for_env",
-    "init_policy", "init_train_state", "load_policy", "make_iteration", "make_train",
+    "CGInfo",
+    "DeVineBatch",
+    "HParams",
+    "IterationMetrics",
+    "TDPOConfig",
+    "TrainState",
+    "apply_policy",
+    "conjugate_gradient",
+    "devine_gradient",
+    "fit",
+    "for_env",
+    "init_policy",
+    "init_train_state",
+    "load_policy",
+    "make_iteration",
+    "make_train",
     "save_policy",
 ]
+
+
+def __getattr__(name: str):
+    # `fit` and `make_train` live in tdpo_jax.train, which is also the `python -m tdpo_jax.train`
+    # entry point; importing it eagerly here would make runpy warn about a double import.
+    if name in ("fit", "make_train"):
+        from tdpo_jax import train
+
+        return getattr(train, name)
+    raise AttributeError(f"module 'tdpo_jax' has no attribute {name!r}")

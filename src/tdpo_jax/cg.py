@@ -58,8 +58,12 @@ def conjugate_gradient(
     b_sq = jnp.vdot(b, b)
     tol_sq = jnp.asarray(tol, b.dtype) ** 2
     init = _CGState(
-        x=jnp.zeros_like(b), r=b, p=b, r_sq=b_sq,
-        active=b_sq >= _ZERO_RHS_SQ, iterations=jnp.zeros((), jnp.int32),
+        x=jnp.zeros_like(b),
+        r=b,
+        p=b,
+        r_sq=b_sq,
+        active=b_sq >= _ZERO_RHS_SQ,
+        iterations=jnp.zeros((), jnp.int32),
     )
 
     def body(state: _CGState, _: None) -> tuple[_CGState, None]:
@@ -74,7 +78,9 @@ def conjugate_gradient(
         beta = r_sq / jnp.where(state.r_sq > 0, state.r_sq, 1.0)
         p = jnp.where(active, r + beta * state.p, state.p)
         new = _CGState(
-            x=x, r=jnp.where(active, r, state.r), p=p,
+            x=x,
+            r=jnp.where(active, r, state.r),
+            p=p,
             r_sq=jnp.where(active, r_sq, state.r_sq),
             active=active & (r_sq >= tol_sq),
             iterations=state.iterations + active.astype(jnp.int32),

@@ -1,17 +1,22 @@
-"""Saving and restoring training state with orbax (the only module that imports orbax)."""
+"""Saving and restoring training state with orbax (the only module that imports orbax).
+
+orbax is imported inside the functions: it pulls in tensorstore, which a run that saves no
+checkpoint (`--no-checkpoint`, e.g. on a GPU box with a minimal environment) never needs.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import jax
-import orbax.checkpoint as ocp
 
 from tdpo_jax.iteration import TrainState
 
 
 def save_train_state(path: str | Path, state: TrainState) -> Path:
     """Writes `state` (the whole pytree: params, explorer, key, counters) to directory `path`."""
+    import orbax.checkpoint as ocp
+
     path = Path(path).absolute()
     with ocp.StandardCheckpointer() as checkpointer:
         checkpointer.save(path, jax.device_get(state), force=True)
@@ -24,6 +29,8 @@ def load_train_state(path: str | Path, like: TrainState) -> TrainState:
     Raises:
       FileNotFoundError: no checkpoint at `path`.
     """
+    import orbax.checkpoint as ocp
+
     path = Path(path).absolute()
     if not path.exists():
         raise FileNotFoundError(f"no checkpoint at {path}")

@@ -24,7 +24,7 @@ class RunArgs:
     """Train TDPO on a registered environment; writes metrics, plots and the policy to a run dir."""
 
     env: str
-    """Registered environment name (see `python -c "import tdpo_jax.envs as e; print(e.registered())"`)."""
+    """Registered environment name (the list: `python -m tdpo_jax.envs`)."""
     iterations: int = 100
     """TDPO iterations to run."""
     chunk: int = 10
@@ -50,7 +50,8 @@ def _tdpo_flag_fields() -> list[tuple[str, Any, Any]]:
         hints, docs = typing.get_type_hints(cls), field_docs(cls)
         defaults = (
             {f.name: f.default for f in dataclasses.fields(cls)}
-            if dataclasses.is_dataclass(cls) else cls._field_defaults
+            if dataclasses.is_dataclass(cls)
+            else cls._field_defaults
         )
         for name, hint in hints.items():
             help_text = f"{docs.get(name, '')} Default: the env's value, else {defaults[name]!r}."
@@ -114,16 +115,80 @@ def _run(args: Any) -> None:
     config, hparams = for_env(env, **overrides)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = args.run_dir or Path("runs") / f"{args.env}-seed{args.seed}-{stamp}"
-    print(f"tdpo_jax: env {args.env} on {jax.devices()[0].platform} "
-          f"({jax.devices()[0].device_kind}), run dir {run_dir}")
+    print(
+        f"tdpo_jax: env {args.env} on {jax.devices()[0].platform} "
+        f"({jax.devices()[0].device_kind}), run dir {run_dir}"
+    )
     print("config: " + json.dumps(dataclasses.asdict(config)))
     print("hparams: " + json.dumps(hparams._asdict()))
     run_training(
-        config, env, hparams, seed=args.seed, num_iterations=args.iterations,
-        chunk_size=args.chunk, run_dir=run_dir, env_name=args.env,
-        env_options=parse_env_options(args.env_option), save_checkpoint=args.checkpoint,
+        config,
+        env,
+        hparams,
+        seed=args.seed,
+        num_iterations=args.iterations,
+        chunk_size=args.chunk,
+        run_dir=run_dir,
+        env_name=args.env,
+        env_options=parse_env_options(args.env_option),
+        save_checkpoint=args.checkpoint,
     )
 
 
 if __name__ == "__main__":
     main()
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepArgs:
+    """Train every seed × hyper-parameter combination as one vmapped program; print a table."""
+
+    env: str
+    """Registered environment name."""
+    grid: tuple[str, ...] = ()
+    """Swept float settings as NAME=V1,V2,... (e.g. --grid cg_damping=0.1,2 discount=0.99,0.995)."""
+    seeds: int = 2
+    """Seeds per grid point (0 .. seeds−1)."""
+    iterations: int = 100
+    """TDPO iterations per lane."""
+    set: tuple[str, ...] = ()
+    """Fixed TDPO settings for every lane as NAME=VALUE (e.g. --set num_pairs=64)."""
+    json: Path | None = None
+    """Write the full result (every lane's payoff curve) to this JSON file."""
+    x64: bool = False
+    """Compute in float64."""
+
+
+def sweep_main(argv: list[str] | None = None) -> None:
+    """Entry point of `python -m tdpo_jax.sweep`."""
+    args = tyro.cli(SweepArgs, args=argv, prog="python -m tdpo_jax.sweep")
+    import jax
+
+    if args.x64:
+        jax.config.update("jax_enable_x64", True)
+    from tdpo_jax import envs
+    from tdpo_jax.sweep import format_table, run_sweep
+
+    try:
+        grid = {}
+        for item in args.grid:
+            name, sep, values = item.partition("=")
+            if not sep:
+                raise ValueError(f"--grid {item!r} is not NAME=V1,V2,...")
+            grid[name] = [float(v) for v in values.split(",") if v]
+        if args.seeds < 1 or args.iterations < 1:
+            raise ValueError(f"--seeds {args.seeds} and --iterations {args.iterations} must be ≥ 1")
+        env = envs.make(args.env)
+        result = run_sweep(
+            env, grid, list(range(args.seeds)), args.iterations, **parse_env_options(args.set)
+        )
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(2)
+    print(format_table(result))
+    print(
+        f"{result['lanes']} lanes × {args.iterations} iterations in "
+        f"{result['compile_and_run_s']:.1f} s (compile included) on {result['device']}"
+    )
+    if args.json is not None:
+        args.json.write_text(json.dumps(result))

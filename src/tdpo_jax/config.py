@@ -18,7 +18,7 @@ PerturbationMode = Literal["reference", "coverage"]
 
 @dataclasses.dataclass(frozen=True)
 class TDPOConfig:
-    """Static TDPO settings. Every field changes array shapes or loop lengths: changing it recompiles."""
+    """Static TDPO settings: each sets array shapes or loop lengths (changing it recompiles)."""
 
     horizon: int = 8000
     """T, rollout length in env steps (reference: steps_per_iteration_per_process = 2·horizon_)."""
@@ -46,7 +46,7 @@ class TDPOConfig:
     line_search_states: int = 24
     """Common-random-number initial states each coefficient is scored on (reference: 216/9 = 24)."""
     adaptive_exploration: bool = True
-    """Adapt σ by one Adam step on a REINFORCE objective per iteration (reference Explorer.update)."""
+    """Adapt σ by one Adam step of REINFORCE per iteration (reference Explorer.update)."""
 
 
 class HParams(NamedTuple):
@@ -100,24 +100,43 @@ def validate(config: TDPOConfig, hparams: HParams) -> None:
         ("horizon", config.horizon, config.horizon >= 1, "an integer ≥ 1"),
         ("num_pairs", config.num_pairs, config.num_pairs >= 1, "an integer ≥ 1"),
         ("window", config.window, 1 <= config.window <= config.horizon, "1 ≤ window ≤ horizon"),
-        ("perturbation", config.perturbation, config.perturbation in ("reference", "coverage"),
-         "'reference' or 'coverage'"),
+        (
+            "perturbation",
+            config.perturbation,
+            config.perturbation in ("reference", "coverage"),
+            "'reference' or 'coverage'",
+        ),
         ("cg_max_iterations", config.cg_max_iterations, config.cg_max_iterations >= 1, "≥ 1"),
-        ("line_search_num_coefs", config.line_search_num_coefs,
-         config.line_search_num_coefs >= 2, "≥ 2 (the smallest set is {1, 0})"),
+        (
+            "line_search_num_coefs",
+            config.line_search_num_coefs,
+            config.line_search_num_coefs >= 2,
+            "≥ 2 (the smallest set is {1, 0})",
+        ),
         ("line_search_states", config.line_search_states, config.line_search_states >= 1, "≥ 1"),
-        ("hidden_sizes", config.hidden_sizes,
-         len(config.hidden_sizes) >= 1 and all(w >= 1 for w in config.hidden_sizes),
-         "one or more positive widths"),
+        (
+            "hidden_sizes",
+            config.hidden_sizes,
+            len(config.hidden_sizes) >= 1 and all(w >= 1 for w in config.hidden_sizes),
+            "one or more positive widths",
+        ),
         ("discount", hparams.discount, 0.0 < hparams.discount < 1.0, "0 < discount < 1"),
         ("wasserstein_coef", hparams.wasserstein_coef, hparams.wasserstein_coef > 0, "> 0"),
         ("sensitivity_coef", hparams.sensitivity_coef, hparams.sensitivity_coef >= 0, "≥ 0"),
-        ("trust_region_radius", hparams.trust_region_radius, hparams.trust_region_radius > 0,
-         "> 0"),
+        (
+            "trust_region_radius",
+            hparams.trust_region_radius,
+            hparams.trust_region_radius > 0,
+            "> 0",
+        ),
         ("cg_damping", hparams.cg_damping, hparams.cg_damping >= 0, "≥ 0"),
         ("cg_residual_tol", hparams.cg_residual_tol, hparams.cg_residual_tol >= 0, "≥ 0"),
-        ("init_exploration_std", hparams.init_exploration_std, hparams.init_exploration_std > 0,
-         "> 0"),
+        (
+            "init_exploration_std",
+            hparams.init_exploration_std,
+            hparams.init_exploration_std > 0,
+            "> 0",
+        ),
         ("explorer_lr", hparams.explorer_lr, hparams.explorer_lr >= 0, "≥ 0"),
     ]
     for name, value, ok, valid in checks:
@@ -126,12 +145,16 @@ def validate(config: TDPOConfig, hparams: HParams) -> None:
 
 
 def field_docs(cls: type) -> dict[str, str]:
-    """Attribute docstrings of a dataclass or NamedTuple (the string after each field), for --help."""
+    """Attribute docstrings (the string after each field) of a dataclass or NamedTuple."""
     tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
     body = tree.body[0].body
     docs = {}
     for field, doc in zip(body, body[1:], strict=False):
-        if (isinstance(field, ast.AnnAssign) and isinstance(doc, ast.Expr)
-                and isinstance(doc.value, ast.Constant) and isinstance(doc.value.value, str)):
+        if (
+            isinstance(field, ast.AnnAssign)
+            and isinstance(doc, ast.Expr)
+            and isinstance(doc.value, ast.Constant)
+            and isinstance(doc.value.value, str)
+        ):
             docs[field.target.id] = " ".join(doc.value.value.split())
     return docs

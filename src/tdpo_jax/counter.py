@@ -26,7 +26,9 @@ def add(counter: Counter64, amount: jax.Array | int) -> Counter64:
     """counter + amount, for 0 ≤ amount < 2³² (a static int or an integer array)."""
     if isinstance(amount, int) and not 0 <= amount < 2**32:
         raise ValueError(f"amount={amount} must be in [0, 2**32) for one addition")
-    amount = np.uint32(amount) if isinstance(amount, int) else jnp.asarray(amount).astype(jnp.uint32)
+    amount = (
+        np.uint32(amount) if isinstance(amount, int) else jnp.asarray(amount).astype(jnp.uint32)
+    )
     low = counter.low + amount  # wraps modulo 2³²
     carry = (low < counter.low).astype(jnp.uint32)
     return Counter64(counter.high + carry, low)

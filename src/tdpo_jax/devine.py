@@ -89,8 +89,14 @@ def sample(
 
     def run(reset_key, branch_time, offset):
         return rollout(
-            env, params, reset_key, horizon=config.horizon, discount=hparams.discount,
-            branch_time=branch_time, offset=offset, window=window,
+            env,
+            params,
+            reset_key,
+            horizon=config.horizon,
+            discount=hparams.discount,
+            branch_time=branch_time,
+            offset=offset,
+            window=window,
         )
 
     # Base and perturbed runs in one batch of 2N lanes: a base run is a perturbed run with ε = 0.

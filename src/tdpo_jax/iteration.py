@@ -153,8 +153,12 @@ def make_iteration(
             counted_steps=counted_steps,
         )
         new_state = TrainState(
-            params=params, explorer=new_explorer, key=key, iteration=state.iteration + 1,
-            env_steps=env_steps, counted_steps=counted_steps,
+            params=params,
+            explorer=new_explorer,
+            key=key,
+            iteration=state.iteration + 1,
+            env_steps=env_steps,
+            counted_steps=counted_steps,
         )
         return new_state, metrics
 

@@ -61,12 +61,14 @@ def line_search(
 
     def score(coef: jax.Array, reset_key: jax.Array) -> jax.Array:
         candidate = unravel(flat + coef * step_scale * direction)
-        result = rollout(env, candidate, reset_key, horizon=config.horizon,
-                         discount=hparams.discount)
+        result = rollout(
+            env, candidate, reset_key, horizon=config.horizon, discount=hparams.discount
+        )
         return result.discounted_return
 
     payoffs = jax.vmap(lambda c: jax.vmap(lambda k: score(c, k))(state_keys))(coefs)
     best = select_coefficient(payoffs)
-    info = LineSearchInfo(coefficients=coefs, payoffs=payoffs, best_index=best,
-                          best_coef=coefs[best])
+    info = LineSearchInfo(
+        coefficients=coefs, payoffs=payoffs, best_index=best, best_coef=coefs[best]
+    )
     return unravel(flat + coefs[best] * step_scale * direction), info

@@ -20,7 +20,9 @@ from tdpo_jax.policy import Params, apply_policy
 MatVec = Callable[[jax.Array], jax.Array]
 
 
-def gauss_newton_product(fn: Callable[[Params], jax.Array], params: Params, num_rows: int) -> MatVec:
+def gauss_newton_product(
+    fn: Callable[[Params], jax.Array], params: Params, num_rows: int
+) -> MatVec:
     """v ↦ (1/num_rows) Jᵀ J v with J = ∂ vec fn(θ)/∂θ at `params`, on flat vectors.
 
     Linearises once, so each product costs one forward-mode and one reverse-mode pass.

@@ -77,7 +77,9 @@ def policy_shapes(params: Params) -> tuple[int, int, tuple[int, ...]]:
 
 def save_policy(path: str | Path, params: Params) -> None:
     """Saves a policy as a flat .npz with the reference's keys (`fc1.weight`, …)."""
-    flat = {f"{layer}.{kind}": np.asarray(v) for layer, d in params.items() for kind, v in d.items()}
+    flat = {
+        f"{layer}.{kind}": np.asarray(v) for layer, d in params.items() for kind, v in d.items()
+    }
     np.savez(path, **flat)
 
 

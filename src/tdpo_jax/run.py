@@ -67,15 +67,31 @@ def run_training(
     metrics_path = run_dir / "metrics.jsonl"
     metrics_path.unlink(missing_ok=True)
     device = jax.devices()[0]
-    (run_dir / "config.json").write_text(json.dumps({
-        "env": env_name, "env_options": env_options or {}, "seed": seed,
-        "config": dataclasses.asdict(config), "hparams": hparams._asdict(),
-        "device": f"{device.platform}:{device.device_kind}", "x64": jax.config.jax_enable_x64,
-    }, indent=2))
+    (run_dir / "config.json").write_text(
+        json.dumps(
+            {
+                "env": env_name,
+                "env_options": env_options or {},
+                "seed": seed,
+                "config": dataclasses.asdict(config),
+                "hparams": hparams._asdict(),
+                "device": f"{device.platform}:{device.device_kind}",
+                "x64": jax.config.jax_enable_x64,
+            },
+            indent=2,
+        )
+    )
     start = time.perf_counter()
     try:
-        state, rows = fit(config, env, hparams, jax.random.PRNGKey(seed), num_iterations,
-                          chunk_size, metrics_path=metrics_path)
+        state, rows = fit(
+            config,
+            env,
+            hparams,
+            jax.random.PRNGKey(seed),
+            num_iterations,
+            chunk_size,
+            metrics_path=metrics_path,
+        )
     except BaseException as exc:
         reached = getattr(exc, "train_state", None)
         if reached is not None:

@@ -1,8 +1,9 @@
 """The DeVine surrogate and its gradient (REFERENCE_TDPO.md §4.1).
 
-L(θ') = (1/N) Σ_i w_i ⟨μ_θ'(S_i) − A_orig,i, δ_i⟩ with w_i = Â_i/‖δ_i‖² and δ_i = A_test,i − A_orig,i
-(all L·dim A entries of the window). Its value is ≈ 0 at θ' = θ; its gradient there is
-g = (1/N) Σ_i w_i J_iᵀ δ_i, the linear model of the advantage along each perturbation.
+L(θ') = (1/N) Σ_i w_i ⟨μ_θ'(S_i) − A_orig,i, δ_i⟩ with w_i = Â_i/‖δ_i‖² and
+δ_i = A_test,i − A_orig,i (all L·dim A entries of the window). Its value is ≈ 0 at θ' = θ; its
+gradient there is g = (1/N) Σ_i w_i J_iᵀ δ_i, the linear model of the advantage along each
+perturbation.
 """
 
 from __future__ import annotations

@@ -28,7 +28,7 @@ Chunk = Callable[[TrainState, HParams], tuple[TrainState, IterationMetrics]]
 
 
 def make_chunk(config: TDPOConfig, env: Env, num_iterations: int) -> Chunk:
-    """`chunk(state, hparams) -> (state, metrics stacked over [K])`: K iterations in a `lax.scan`."""
+    """`chunk(state, hparams) -> (state, metrics over [K])`: K iterations in a `lax.scan`."""
     iteration = make_iteration(config, env)
 
     def chunk(state: TrainState, hparams: HParams) -> tuple[TrainState, IterationMetrics]:
@@ -122,7 +122,10 @@ def fit(
                 start = time.perf_counter()
                 fn = jax.jit(make_chunk(config, env, size))
                 compiled[size] = fn.lower(state, hparams).compile()
-                log(f"compiled a chunk of {size} iteration(s) in {time.perf_counter() - start:.1f} s")
+                log(
+                    f"compiled a chunk of {size} iteration(s) "
+                    f"in {time.perf_counter() - start:.1f} s"
+                )
             steps_before = counter.to_int(state.env_steps)
             start = time.perf_counter()
             state, metrics = compiled[size](state, hparams)

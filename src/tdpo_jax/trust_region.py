@@ -1,4 +1,4 @@
-"""Step size of the TDPO update: α_max and the line-search coefficients (REFERENCE_TDPO.md §4.5-4.6)."""
+"""Step size of the TDPO update: α_max and the line-search coefficients (§4.5-4.6)."""
 
 from __future__ import annotations
 

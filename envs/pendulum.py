@@ -1,0 +1,233 @@
+"""Gym's stand-up pendulum (`Pendulum-v0`, gym 0.15.3) with the paper's long-horizon, delayed and
+non-local-reward variants (ENV_PENDULUM.md §7.1; experiments E4, E5, E6).
+
+One step from (θ, θ̇) with command u: the applied torque is the command issued `action_delay` steps
+earlier, clipped to ±max_torque; the cost wrap(θ)² + 0.1 θ̇² + 0.001 u² is taken on the pre-step
+state; then the semi-implicit Euler step of `pendulum_dynamics`. The reward is −cost, **not**
+multiplied by dt, so the 5x / 25x variants' returns are about 5x / 25x larger. With
+`reward_every = k` those rewards are held back and paid every k steps (E6).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env, State
+
+from tdpo_jax.envs.base import scaled_tdpo_defaults
+from tdpo_jax.envs.pendulum_dynamics import (
+    angle_normalize,
+    clip_torque,
+    euler_step,
+    observe,
+    uniform_initial_state,
+)
+
+# α: per-step reward gap between a null and a good policy. Measured on 500 random starts at
+# dt 0.05, γ 0.99: u ≡ 0 scores −6.1 per step ((1−γ)/(1−γ^T)·Σγ^t r_t), an energy-pumping
+# swing-up + PD balance controller −1.5; the gap 4.6 is rounded to 5. The per-step cost does not
+# depend on dt, and the same measurement at dt 0.01 and 0.002 gives the same −6.1 / −1.5.
+STAND_UP_REWARD_GAP = 5.0
+
+# DeVine settings shared by the pendulum family. The reference leg perturbs 10 steps = 2.5 ms of a
+# system whose fast dynamics last ~0.1 s; 50 ms is the same small fraction of the pendulum's
+# 1.6 s swing period, kept in seconds so the soft-horizon variants perturb the same physical
+# interval (1, 5, 25 steps). 128 pairs ≈ the reference's 126 distinct pairs; λ = 2.0 is the
+# reference's identity_stabilization (C.9 says nothing about rescaling it).
+PERTURBATION_WINDOW_S = 0.05
+NUM_PAIRS = 128
+CG_DAMPING = 2.0
+
+
+def pendulum_tdpo_defaults(
+    *, horizon: int, discount: float, dt: float, action_scale: float, reward_scale: float
+) -> dict[str, Any]:
+    """TDPO defaults of a pendulum env: C₂, δ_max, σ₀ by the C.9 rule plus the DeVine settings.
+
+    Args:
+      horizon: T, the episode length in steps.
+      discount: γ.
+      dt: s, the control step (sets the window length in steps).
+      action_scale: β, N·m.
+      reward_scale: α, reward per step.
+    Returns:
+      A dict keyed by TDPOConfig / HParams field names.
+    """
+    return {
+        "horizon": horizon,
+        "discount": discount,
+        **scaled_tdpo_defaults(action_scale=action_scale, reward_scale=reward_scale),
+        "num_pairs": NUM_PAIRS,
+        "window": max(1, round(PERTURBATION_WINDOW_S / dt)),
+        "cg_damping": CG_DAMPING,
+    }
+
+
+@dataclasses.dataclass(frozen=True)
+class PendulumConfig:
+    """Settings of the stand-up pendulum (gym names in brackets). Changing them recompiles."""
+
+    dt: float = 0.05
+    """Control and integration step, s [dt]."""
+    episode_length: int = 200
+    """Steps per episode; done = 1 on the last one [TimeLimit max_episode_steps]."""
+    max_torque: float = 2.0
+    """Torque clip, N·m [max_torque]."""
+    max_speed: float = 8.0
+    """Angular-velocity clip, rad/s [max_speed]."""
+    g: float = 10.0
+    """Gravity, m/s² [g]."""
+    m: float = 1.0
+    """Rod mass, kg [m]."""
+    l: float = 1.0
+    """Rod length, m [l]."""
+    init_angle: float = math.pi
+    """Reset draws θ ~ U[−init_angle, init_angle], rad [high[0]]."""
+    init_speed: float = 1.0
+    """Reset draws θ̇ ~ U[−init_speed, init_speed], rad/s [high[1]]."""
+    reward_every: int = 1
+    """k (E6): rewards are held back and paid every k steps and at the last step; 1 = gym."""
+    payment_discount: float = 0.99
+    """ρ compounding held-back rewards (C++ sparse_rew_outer_discrate, whose value is not in the
+    reference tree; 0.99 = the γ that payoffs are compared at is inferred). See `Pendulum`."""
+    action_delay: int = 0
+    """d (E5): the torque applied at step t is the one commanded at step t − d."""
+    discount: float = 0.99
+    """γ recommended to the trainer (Table 3: 0.99 / 0.998 / 0.9996); used by tdpo_defaults only."""
+
+    def __post_init__(self) -> None:
+        if self.reward_every < 1 or self.action_delay < 0 or self.episode_length < 1:
+            raise ValueError(
+                "need reward_every >= 1, action_delay >= 0 and episode_length >= 1, got "
+                f"{self.reward_every}, {self.action_delay}, {self.episode_length}"
+            )
+
+
+class PendulumState(NamedTuple):
+    """Physics and bookkeeping of one episode (Brax `State.pipeline_state`)."""
+
+    theta: jax.Array  # []  rad, not wrapped; 0 is upright
+    theta_dot: jax.Array  # []  rad/s
+    step: jax.Array  # []  int32, steps taken since reset
+    command_queue: jax.Array  # [action_delay]  N·m, commands not yet applied, oldest first
+    held_reward: jax.Array  # []  ρ-compounded rewards since the last payment (reward_every > 1)
+
+
+class Pendulum(Env):
+    """Gym's stand-up pendulum as a pure Brax env (observation (cos θ, sin θ, θ̇), one torque).
+
+    Delay (E5, `action_delay = d`): the state keeps a FIFO of the last d commands, pre-filled
+    with zeros at reset, so the first d applied torques are 0 (the motor has been told nothing
+    yet). (code_cgym's C++ delay buffer instead fills with the first command; zeros keep `reset`
+    independent of the policy.) The cost's 0.001u² uses the applied torque, as in the C++.
+
+    Non-local reward (E6, `reward_every = k`): each step's reward r_t is held back; at every k-th
+    step and at the last step the env pays Σ_{i<n} ρ^{i−n} r_{t0+i} over the n held rewards and
+    pays 0 otherwise (code_cgym src/pendulum/SimIF.cpp, sparse_rew_accumlator / discount). With
+    ρ = γ the discounted payoff Σ_t γ^t paid_t is exactly (1/γ)·Σ_t γ^t r_t for every
+    trajectory, so all k give comparable payoffs (the 1/γ is the same one-step convention as the
+    NLR pendulum's C_R); with ρ = 1 the paid rewards are plain sums and the undiscounted return
+    is unchanged.
+
+    TDPO defaults (appendix C.9): β = max_torque = 2 N·m, since a good swing-up policy saturates
+    the motor; α = STAND_UP_REWARD_GAP = 5 per step (null −6.1 vs good −1.5, see above). So
+    C₂ = 100·5/2² = 125, δ_max = 2000, σ₀ = 0.2 N·m for every variant: the per-step rewards, and
+    thus α, do not change with dt, delay or (with ρ = γ) payment interval.
+    """
+
+    def __init__(self, config: PendulumConfig) -> None:
+        self._config = config
+
+    @classmethod
+    def default_config(cls) -> PendulumConfig:
+        """gym 0.15.3 Pendulum-v0: dt 0.05 s, 200 steps, ±2 N·m, no delay, reward every step."""
+        return PendulumConfig()
+
+    @property
+    def config(self) -> PendulumConfig:
+        return self._config
+
+    def reset(self, rng: jax.Array) -> State:
+        """θ ~ U[−π, π], θ̇ ~ U[−1, 1] from `rng` (gym: np_random.uniform(−high, high))."""
+        cfg = self._config
+        theta, theta_dot = uniform_initial_state(rng, 0.0, cfg.init_angle, cfg.init_speed)
+        zero = jnp.zeros((), theta.dtype)
+        physics = PendulumState(
+            theta=theta,
+            theta_dot=theta_dot,
+            step=jnp.zeros((), jnp.int32),
+            command_queue=jnp.zeros((cfg.action_delay,), theta.dtype),
+            held_reward=zero,
+        )
+        metrics = {"stand_up_reward": zero, "applied_torque": zero}
+        return State(physics, observe(theta, theta_dot), zero, zero, metrics, {})
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """One control step; `action` is [1] N·m (the command, before delay and clipping)."""
+        cfg = self._config
+        physics: PendulumState = state.pipeline_state
+        dtype = physics.theta.dtype
+        command = jnp.reshape(jnp.asarray(action, dtype), ())
+        commanded, queue = _delay(physics.command_queue, command)
+        torque = clip_torque(commanded, cfg)
+        cost = angle_normalize(physics.theta) ** 2 + 0.1 * physics.theta_dot**2 + 0.001 * torque**2
+        theta, theta_dot = euler_step(physics.theta, physics.theta_dot, torque, cfg)
+        step = physics.step + 1
+        last = step >= cfg.episode_length
+        reward, held = self._pay(physics.held_reward, -cost, step, last)
+        new_physics = PendulumState(theta, theta_dot, step, queue, held)
+        metrics = {"stand_up_reward": -cost, "applied_torque": torque}
+        return state.replace(
+            pipeline_state=new_physics,
+            obs=observe(theta, theta_dot),
+            reward=reward,
+            done=last.astype(dtype),
+            metrics=metrics,
+        )
+
+    def _pay(
+        self, held: jax.Array, reward: jax.Array, step: jax.Array, last: jax.Array
+    ) -> tuple[jax.Array, jax.Array]:
+        """(paid reward, new held reward) for the `step`-th reward (see the class docstring)."""
+        k = self._config.reward_every
+        if k == 1:
+            return reward, held
+        # held_n = Σ_{i<n} ρ^{i−n} r_i satisfies held_n = (held_{n−1} + r_{n−1}) / ρ.
+        held = (held + reward) / self._config.payment_discount
+        pay = (step % k == 0) | last
+        return jnp.where(pay, held, 0.0), jnp.where(pay, 0.0, held)
+
+    @property
+    def observation_size(self) -> int:
+        return 3
+
+    @property
+    def action_size(self) -> int:
+        return 1
+
+    @property
+    def backend(self) -> str:
+        return "jax"
+
+    @property
+    def tdpo_defaults(self) -> dict[str, Any]:
+        """TDPO settings for this variant; the β/α derivation is in the class docstring."""
+        cfg = self._config
+        return pendulum_tdpo_defaults(
+            horizon=cfg.episode_length,
+            discount=cfg.discount,
+            dt=cfg.dt,
+            action_scale=cfg.max_torque,
+            reward_scale=STAND_UP_REWARD_GAP,
+        )
+
+
+def _delay(queue: jax.Array, command: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Pushes `command` into the FIFO `queue` [d] and pops the command issued d steps ago."""
+    if queue.shape[0] == 0:
+        return command, queue
+    return queue[0], jnp.concatenate([queue[1:], command[None]])

@@ -1,0 +1,114 @@
+"""Seeds × hyper-parameter grids as one vmapped, jitted program.
+
+    from tdpo_jax import envs, sweep
+    env = envs.make("pendulum_nlr_v1")
+    result = sweep.run_sweep(env, {"cg_damping": [0.1, 2.0]}, seeds=[0, 1], iterations=50)
+
+Only float hyper-parameters (`HParams` fields) can be swept this way: they are pytree leaves.
+Static settings (`TDPOConfig`: shapes, loop lengths) are fixed for the whole sweep.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax.envs.base import Env
+
+from tdpo_jax.config import HParams, for_env
+from tdpo_jax.train import make_train
+
+
+def grid_points(grid: dict[str, list[float]], seeds: list[int]) -> list[dict[str, Any]]:
+    """Every (seed, setting) combination, seeds varying fastest.
+
+    Raises:
+      ValueError: a grid key is not an HParams field, or a value list is empty.
+    """
+    unknown = sorted(set(grid) - set(HParams._fields))
+    if unknown:
+        raise ValueError(
+            f"cannot sweep {unknown}: sweepable (float) settings are {', '.join(HParams._fields)}"
+        )
+    empty = [name for name, values in grid.items() if not values]
+    if empty or not seeds:
+        raise ValueError(f"empty value list for {empty or 'seeds'}")
+    names = list(grid)
+    return [
+        {"seed": seed, **dict(zip(names, values, strict=True))}
+        for values in itertools.product(*grid.values())
+        for seed in seeds
+    ]
+
+
+def run_sweep(
+    env: Env,
+    grid: dict[str, list[float]],
+    seeds: list[int],
+    iterations: int,
+    **settings: Any,
+) -> dict[str, Any]:
+    """Trains every grid point × seed in one jitted vmap and summarises each lane.
+
+    Args:
+      env: any Brax env.
+      grid: HParams field → values to try (the Cartesian product is taken).
+      seeds: PRNG seeds, each run at every grid point.
+      iterations: TDPO iterations per lane.
+      **settings: fixed TDPO settings (TDPOConfig or HParams fields) for all lanes.
+    Returns:
+      {"points": [{seed, setting..., initial/final/best payoff}], "compile_and_run_s", "lanes",
+       "payoff_curves": [lanes, iterations] list}.
+    """
+    config, base = for_env(env, **settings)
+    points = grid_points(grid, seeds)
+    dtype = jnp.zeros(()).dtype
+    columns = {
+        name: jnp.array([p.get(name, getattr(base, name)) for p in points], dtype)
+        for name in HParams._fields
+    }
+    hparams = HParams(**columns)
+    keys = jnp.stack([jax.random.PRNGKey(p["seed"]) for p in points])
+    start = time.perf_counter()
+    _, metrics = jax.jit(jax.vmap(make_train(config, env, iterations)))(keys, hparams)
+    payoff = np.asarray(jax.device_get(metrics.normalized_payoff))  # [lanes, iterations]
+    elapsed = time.perf_counter() - start
+    for point, curve in zip(points, payoff, strict=True):
+        point.update(
+            initial_payoff=float(curve[0]),
+            final_payoff=float(curve[-1]),
+            best_payoff=float(curve.max()),
+        )
+    return {
+        "points": points,
+        "lanes": len(points),
+        "iterations": iterations,
+        "compile_and_run_s": elapsed,
+        "payoff_curves": payoff.tolist(),
+        "device": str(jax.devices()[0].device_kind),
+    }
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """A plain-text table of the sweep's lanes, best final payoff first."""
+    points = sorted(result["points"], key=lambda p: -p["final_payoff"])
+    keys = [k for k in points[0] if k not in ("initial_payoff", "final_payoff", "best_payoff")]
+    header = " ".join(f"{k:>20}" for k in keys) + "   initial     final      best"
+    lines = [header]
+    for p in points:
+        cells = " ".join(f"{p[k]:>20.6g}" for k in keys)
+        lines.append(
+            f"{cells} {p['initial_payoff']:+9.4f} {p['final_payoff']:+9.4f} "
+            f"{p['best_payoff']:+9.4f}"
+        )
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    from tdpo_jax.cli import sweep_main
+
+    sweep_main()
