@@ -44,7 +44,13 @@ CG_DAMPING = 2.0
 
 
 def pendulum_tdpo_defaults(
-    *, horizon: int, discount: float, dt: float, action_scale: float, reward_scale: float
+    *,
+    horizon: int,
+    discount: float,
+    dt: float,
+    action_scale: float,
+    reward_scale: float,
+    cg_damping: float = CG_DAMPING,
 ) -> dict[str, Any]:
     """TDPO defaults of a pendulum env: C₂, δ_max, σ₀ by the C.9 rule plus the DeVine settings.
 
@@ -54,6 +60,7 @@ def pendulum_tdpo_defaults(
       dt: s, the control step (sets the window length in steps).
       action_scale: β, N·m.
       reward_scale: α, reward per step.
+      cg_damping: λ, CG damping (C.9 gives no rule for it; see each env's docstring).
     Returns:
       A dict keyed by TDPOConfig / HParams field names.
     """
@@ -63,7 +70,7 @@ def pendulum_tdpo_defaults(
         **scaled_tdpo_defaults(action_scale=action_scale, reward_scale=reward_scale),
         "num_pairs": NUM_PAIRS,
         "window": max(1, round(PERTURBATION_WINDOW_S / dt)),
-        "cg_damping": CG_DAMPING,
+        "cg_damping": cg_damping,
     }
 
 
