@@ -108,3 +108,16 @@ def test_hyperparameter_sweep_in_one_program_matches_single_runs():
     _, single = jax.jit(make_train(config, env, 3))(keys[2], hparams._replace(wasserstein_coef=5.0))
     np.testing.assert_allclose(metrics.normalized_payoff[2], single.normalized_payoff, rtol=1e-5)
     np.testing.assert_allclose(metrics.max_step_scale[2], single.max_step_scale, rtol=1e-4)
+
+
+def test_trains_a_stock_brax_env():
+    """Any Brax Env trains, not only ours: Brax's own `fast` test env, no tdpo_defaults."""
+    import brax.envs
+
+    env = brax.envs.get_environment("fast")
+    assert not hasattr(env, "tdpo_defaults")
+    config, hparams = for_env(env, horizon=20, **SMALL)
+    state, rows = fit(config, env, hparams, jax.random.PRNGKey(0), 2, log=lambda _: None)
+    assert [row["iteration"] for row in rows] == [1, 2]
+    assert all(np.isfinite(row["normalized_payoff"]) for row in rows)
+    assert counter.to_int(state.env_steps) == 2 * steps_per_iteration(config, env.action_size)
