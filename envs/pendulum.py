@@ -36,11 +36,14 @@ STAND_UP_REWARD_GAP = 5.0
 # DeVine settings shared by the pendulum family. The reference leg perturbs 10 steps = 2.5 ms of a
 # system whose fast dynamics last ~0.1 s; 50 ms is the same small fraction of the pendulum's
 # 1.6 s swing period, kept in seconds so the soft-horizon variants perturb the same physical
-# interval (1, 5, 25 steps). 128 pairs ≈ the reference's 126 distinct pairs; λ = 2.0 is the
-# reference's identity_stabilization (C.9 says nothing about rescaling it).
+# interval (1, 5, 25 steps). 128 pairs ≈ the reference's 126 distinct pairs.
+# λ (CG damping, reference identity_stabilization = 2 on the leg) has no C.9 rule; it is chosen by
+# CPU sweeps (python -m tdpo_jax.sweep, seeds 0-1): on `pendulum` after 300 iterations λ = 2 only
+# reaches payoff −5.6 (from −5.7/−6.3), λ = 0.1 −4.0/−4.1, λ = 0.01 −4.1/−4.4 (600 iterations:
+# −3.2/−4.3); on pendulum_nlr_v1 λ = 2 never swings (see NLRPendulum's docstring).
 PERTURBATION_WINDOW_S = 0.05
 NUM_PAIRS = 128
-CG_DAMPING = 2.0
+CG_DAMPING = 0.01
 
 
 def pendulum_tdpo_defaults(

@@ -22,8 +22,6 @@ from tdpo_jax.envs.pendulum_dynamics import clip_torque, euler_step, observe, un
 # The terminal reward is C_R·R with C_R = PER_STEP_SCALE·(1−γ^T)/((1−γ)γ^T): after discounting it
 # is worth a per-step reward of 20·R over the whole episode (reference: r_coeff).
 PER_STEP_SCALE = 20.0
-# λ for every NLR variant: the sweep behind it is in the NLRPendulum docstring.
-NLR_CG_DAMPING = 0.01
 
 
 @dataclasses.dataclass(frozen=True)
@@ -165,12 +163,13 @@ class NLRPendulum(Env):
     of the target swing, not the 80 N·m clip) and α = `null_reward_gap` (5.33 for v1). For v1 that
     gives C₂ = 100·5.33/16.2² = 2.04, δ_max = 16200, σ₀ = 1.62 N·m.
 
-    CG damping λ = 0.01 (`NLR_CG_DAMPING`), not the reference leg's 2: C.9 gives no rule for λ, and
-    on v1 λ decides whether TDPO ever swings. Sweeps of 400-500 iterations (python -m
-    tdpo_jax.sweep, CPU, seed 0 unless noted): λ ≥ 1 stalls at payoff ≈ −1.97 (offset held, no
-    swing); λ = 0.01 reaches −0.05 to −0.08 on all of seeds 0-3; λ = 0.03 reaches −0.05;
-    λ = 0.003 reaches only −0.19 (σ₀ 1.62) or −1.26 (σ₀ 0.5) with the C.9 C₂. A 10× smaller C₂
-    learns faster on some seeds but stalls at −1.88 on seed 3, so the C.9 C₂ stays.
+    CG damping λ = 0.01 (the pendulum family's `CG_DAMPING`), not the reference leg's 2: C.9
+    gives no rule for λ, and on v1 λ decides whether TDPO ever swings. Sweeps of 400-500
+    iterations (python -m tdpo_jax.sweep, CPU, seed 0 unless noted): λ ≥ 1 stalls at payoff
+    ≈ −1.97 (offset held, no swing); λ = 0.01 reaches −0.05 to −0.08 on all of seeds 0-3;
+    λ = 0.03 reaches −0.05; λ = 0.003 reaches only −0.19 (σ₀ 1.62) or −1.26 (σ₀ 0.5) with the C.9
+    C₂. A 10× smaller C₂ learns faster on some seeds but stalls at −1.88 on seed 3, so the C.9 C₂
+    stays.
     """
 
     def __init__(self, config: NLRPendulumConfig) -> None:
@@ -248,5 +247,4 @@ class NLRPendulum(Env):
             dt=cfg.dt,
             action_scale=swing_torque(cfg),
             reward_scale=null_reward_gap(cfg),
-            cg_damping=NLR_CG_DAMPING,
         )
