@@ -192,3 +192,37 @@ def sweep_main(argv: list[str] | None = None) -> None:
     )
     if args.json is not None:
         args.json.write_text(json.dumps(result))
+
+
+def bench_main(argv: list[str] | None = None) -> None:
+    """Entry point of `python -m tdpo_jax.bench`; prints tables, optionally writes JSON."""
+    from tdpo_jax.bench import BenchSettings
+
+    args = tyro.cli(BenchSettings, args=argv, prog="python -m tdpo_jax.bench",
+                    description=BenchSettings.__doc__)  # fmt: skip
+    import jax
+
+    if args.x64:
+        jax.config.update("jax_enable_x64", True)
+    from tdpo_jax import envs
+    from tdpo_jax.bench import format_tables, run_bench
+
+    problems = []
+    unknown = [name for name in args.envs if name not in envs.registered()]
+    if unknown:
+        problems.append(f"unknown env(s) {unknown}; valid: {', '.join(envs.registered())}")
+    bad = {name: getattr(args, name) for name in ("raw_steps", "repeats", "seeds", "ppo_lanes")}
+    bad = {name: n for name, n in {**bad, "lanes": min(args.lanes, default=0)}.items() if n < 1}
+    if bad:
+        problems.append(f"counts must be ≥ 1, got {bad}")
+    solvers = [s for s in args.solvers if s not in ("default", "ours")]
+    if solvers or not args.solvers:
+        problems.append(f"--solvers takes 'default' and/or 'ours', got {list(args.solvers)}")
+    if problems:
+        print("error: " + "; ".join(problems), file=sys.stderr)
+        sys.exit(2)
+    result = run_bench(args)
+    print(format_tables(result))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2))

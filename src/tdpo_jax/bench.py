@@ -1,0 +1,340 @@
+"""`python -m tdpo_jax.bench`: raw env ceilings, TDPO phase times and Brax PPO, in one run.
+
+Every figure is measured in this one process on one device, so the ratios (training over the raw
+env ceiling, TDPO over Brax PPO, S seeds over one) compare like with like (PERFORMANCE.md):
+
+* raw env: a vmapped `lax.scan` of greedy policy steps, per env × solver setting × lane count;
+  throughput = lanes·steps/time, latency = time per batched step;
+* TDPO: one iteration split into DeVine sampling, surrogate + CG, line search and explorer update
+  (each phase jitted on its own), the whole iteration as the training chunk runs it, its compile
+  time, the training env_steps/s and its ratio to the raw ceiling at the sampling lane count 2N;
+* S seeds vmapped as one sweep: env_steps/s against one seed;
+* Brax PPO (`brax.training.agents.ppo`) env steps/s on the same env;
+* peak device memory where the backend reports it.
+Times are medians over `--repeats` runs after a warm-up call; compile time is separate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from jax.flatten_util import ravel_pytree
+
+from tdpo_jax import devine, envs, explorer, metric
+from tdpo_jax.cg import conjugate_gradient
+from tdpo_jax.config import for_env
+from tdpo_jax.iteration import init_train_state, make_iteration, steps_per_iteration
+from tdpo_jax.line_search import line_search
+from tdpo_jax.policy import apply_policy
+from tdpo_jax.surrogate import surrogate_gradient
+from tdpo_jax.trust_region import max_step_scale
+
+# MuJoCo's own solver budget (what MJX runs unless told otherwise) vs the env config's defaults.
+DEFAULT_SOLVER = {"solver_iterations": 100, "solver_ls_iterations": 50, "solver_tolerance": 1e-8}
+
+
+def timed(fn: Callable[..., Any], *args: Any, repeats: int) -> tuple[float, float]:
+    """(compile + first call s, median s of `repeats` further calls) of a jitted `fn`."""
+    start = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    first = time.perf_counter() - start
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - start)
+    return first, statistics.median(times)
+
+
+def solver_settings(env_name: str, which: tuple[str, ...]) -> dict[str, dict[str, Any]]:
+    """{label: env overrides}: 'default' is MuJoCo's solver budget, 'ours' the env config's own.
+    Envs without an MJX solver budget get the single setting 'n/a'."""
+    config = getattr(envs.make(env_name), "config", None)
+    if not hasattr(config, "solver_iterations"):
+        return {"n/a": {}}
+    return {label: (DEFAULT_SOLVER if label == "default" else {}) for label in which}
+
+
+def raw_env(env_name: str, overrides: dict, lanes: int, steps: int, repeats: int) -> dict:
+    """Raw greedy-rollout throughput and per-batched-step latency of `env_name` at `lanes`."""
+    env = envs.make(env_name, **overrides)
+    config, hparams = for_env(env)
+    params = init_train_state(config, env, jax.random.PRNGKey(0), hparams).params
+
+    def run(keys: jax.Array) -> jax.Array:
+        def lane(key: jax.Array) -> jax.Array:
+            def step(state, _):
+                state = env.step(state, apply_policy(params, state.obs))
+                return state, state.reward
+
+            _, rewards = jax.lax.scan(step, env.reset(key), None, length=steps)
+            return jnp.sum(rewards)
+
+        return jax.vmap(lane)(keys)
+
+    keys = jax.random.split(jax.random.PRNGKey(1), lanes)
+    compile_s, run_s = timed(jax.jit(run), keys, repeats=repeats)
+    return {
+        "env": env_name,
+        "lanes": lanes,
+        "steps": steps,
+        "compile_s": compile_s,
+        "env_steps_per_s": lanes * steps / run_s,
+        "step_latency_us": 1e6 * run_s / steps,
+    }
+
+
+def tdpo_phases(env_name: str, overrides: dict, settings: dict, repeats: int) -> dict:
+    """Times of one TDPO iteration's phases, the whole iteration, and its compile."""
+    env = envs.make(env_name, **overrides)
+    config, hparams = for_env(env, **settings)
+    hparams = jax.tree.map(jnp.asarray, hparams)
+    state = init_train_state(config, env, jax.random.PRNGKey(0), hparams)
+    key = jax.random.PRNGKey(2)
+
+    sample = jax.jit(lambda p, s, k: devine.sample(env, p, s, k, config, hparams))
+    t_sample = timed(sample, state.params, state.explorer.log_std, key, repeats=repeats)
+    batch = sample(state.params, state.explorer.log_std, key)
+
+    def solve(params, batch):
+        flat_grad, _ = ravel_pytree(surrogate_gradient(params, batch))
+        operator = metric.tdpo_operator(params, batch.obs, hparams, config.use_sensitivity)
+        return conjugate_gradient(
+            operator, flat_grad, config.cg_max_iterations, hparams.cg_residual_tol
+        )
+
+    with jax.default_matmul_precision("highest"):
+        solve = jax.jit(solve)
+        t_solve = timed(solve, state.params, batch, repeats=repeats)
+        direction, info = solve(state.params, batch)
+    alpha = max_step_scale(info.xAx, hparams)
+    search = jax.jit(lambda p, d, a, k: line_search(env, p, d, a, k, config, hparams))
+    t_search = timed(search, state.params, direction, alpha, key, repeats=repeats)
+    update = jax.jit(
+        lambda e, b: explorer.update_explorer(e, b.offset, b.advantage, hparams.explorer_lr)
+    )
+    t_update = timed(update, state.explorer, batch, repeats=repeats)
+    iteration = jax.jit(make_iteration(config, env))
+    t_iteration = timed(iteration, state, hparams, repeats=repeats)
+    per_iteration = steps_per_iteration(config, env.action_size)
+    num, _ = devine.num_samples(config, env.action_size)
+    return {
+        "env": env_name,
+        "num_pairs": num,
+        "horizon": config.horizon,
+        "line_search_rollouts": config.line_search_num_coefs * config.line_search_states,
+        "sampling_lanes": 2 * num,
+        "env_steps_per_iteration": per_iteration,
+        "sampling_s": t_sample[1],
+        "surrogate_cg_s": t_solve[1],
+        "line_search_s": t_search[1],
+        "explorer_s": t_update[1],
+        "iteration_s": t_iteration[1],
+        "iteration_compile_s": t_iteration[0],
+        "train_env_steps_per_s": per_iteration / t_iteration[1],
+    }
+
+
+def sweep_speedup(env_name: str, overrides: dict, settings: dict, seeds: int, repeats: int) -> dict:
+    """env_steps/s of `seeds` seeds vmapped into one iteration against one seed."""
+    env = envs.make(env_name, **overrides)
+    config, hparams = for_env(env, **settings)
+    hparams = jax.tree.map(jnp.asarray, hparams)
+    iteration = make_iteration(config, env)
+    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    states = jax.vmap(lambda k: init_train_state(config, env, k, hparams))(keys)
+    batched = jax.jit(jax.vmap(iteration, in_axes=(0, None)))
+    compile_s, run_s = timed(batched, states, hparams, repeats=repeats)
+    per_iteration = steps_per_iteration(config, env.action_size)
+    return {
+        "env": env_name,
+        "seeds": seeds,
+        "iteration_s": run_s,
+        "compile_s": compile_s,
+        "train_env_steps_per_s": seeds * per_iteration / run_s,
+    }
+
+
+def brax_ppo(env_name: str, overrides: dict, lanes: int, episode_length: int) -> dict:
+    """Brax PPO's own training env steps/s on the same env (its last epoch, after compile)."""
+    from brax.training.agents.ppo import train as ppo
+
+    if not hasattr(jax, "device_put_replicated"):
+        # brax 0.14.2 still calls it; jax ≥ 0.10 removed it. On one device this is its meaning.
+        jax.device_put_replicated = lambda x, devices: jax.tree.map(
+            lambda a: jnp.stack([a] * len(devices)), x
+        )
+    env = envs.make(env_name, **overrides)
+    reports: list[dict] = []
+    # 4 epochs of 4 training steps (one unroll of 10 steps per lane each); the first two epochs
+    # include compiles (measured: the 2nd one recompiles too), so the last two are reported.
+    unroll, minibatches, epochs, steps_per_epoch = 10, 4, 4, 4
+    ppo.train(
+        environment=env,
+        num_timesteps=epochs * steps_per_epoch * lanes * unroll,
+        num_evals=epochs + 1,
+        run_evals=False,
+        num_envs=lanes,
+        batch_size=max(lanes // minibatches, 1),
+        num_minibatches=minibatches,
+        unroll_length=unroll,
+        episode_length=episode_length,
+        progress_fn=lambda _, m: reports.append(dict(m)),
+    )
+    sps = [float(m["training/sps"]) for m in reports[-2:]]
+    return {"env": env_name, "lanes": lanes, "env_steps_per_s": statistics.median(sps)}
+
+
+def peak_memory_bytes() -> int | None:
+    """Peak device memory of this process, where the backend reports it (GPU; not CPU)."""
+    stats = jax.devices()[0].memory_stats() or {}
+    return stats.get("peak_bytes_in_use")
+
+
+@dataclasses.dataclass(frozen=True)
+class BenchSettings:
+    """Measure raw env ceilings, TDPO phase times, seeds vmapped and Brax PPO on one device."""
+
+    envs: tuple[str, ...] = ("leg", "leg_100hz", "pendulum_nlr_v1")
+    """Registered env names to measure."""
+    lanes: tuple[int, ...] = (256, 1024, 4096)
+    """Lane counts of the raw env measurement (the TDPO sampling lane count 2N is added)."""
+    raw_steps: int = 200
+    """Steps of each raw env scan (latency = scan time / raw_steps)."""
+    solvers: tuple[str, ...] = ("default", "ours")
+    """MJX solver settings: 'default' = MuJoCo's 100 iterations / 50 line-search iterations,
+    'ours' = the env config's defaults. Ignored for envs without an MJX solver."""
+    num_pairs: int | None = None
+    """TDPO pairs N (default: the env's); small values make a quick CPU run."""
+    horizon: int | None = None
+    """TDPO horizon T (default: the env's)."""
+    seeds: int = 8
+    """Seeds vmapped together in the sweep measurement (compared with 1 seed; 1 skips it)."""
+    repeats: int = 3
+    """Timed repeats after the warm-up call; the median is reported."""
+    ppo: bool = True
+    """Also measure Brax PPO's training env steps/s on each env."""
+    ppo_lanes: int = 1024
+    """Parallel envs of the Brax PPO measurement."""
+    json: Path | None = None
+    """Write the full result here as JSON."""
+    x64: bool = False
+    """Compute in float64."""
+
+
+def run_bench(settings: BenchSettings, log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Measures what `settings` names on the default device; returns a JSON-ready dict."""
+    tdpo = {
+        k: v
+        for k, v in (("num_pairs", settings.num_pairs), ("horizon", settings.horizon))
+        if v is not None
+    }
+    device = jax.devices()[0]
+    result: dict[str, Any] = {
+        "device": f"{device.platform}:{device.device_kind}",
+        "jax": jax.__version__,
+        "settings": {
+            k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(settings).items()
+        },
+        "raw": [],
+        "tdpo": [],
+        "sweep": [],
+        "ppo": [],
+    }
+    for name in settings.envs:
+        solvers = solver_settings(name, settings.solvers)
+        for label, overrides in solvers.items():
+            phases = tdpo_phases(name, overrides, tdpo, settings.repeats)
+            lanes = sorted({*settings.lanes, phases["sampling_lanes"]})
+            for n in lanes:
+                row = raw_env(name, overrides, n, settings.raw_steps, settings.repeats)
+                result["raw"].append({**row, "solver": label})
+                log(
+                    f"raw {name} [{label}] {n} lanes: {row['env_steps_per_s']:.3g} steps/s, "
+                    f"{row['step_latency_us']:.1f} µs/step"
+                )
+            ceiling = next(
+                r
+                for r in result["raw"]
+                if r["env"] == name
+                and r["solver"] == label
+                and r["lanes"] == phases["sampling_lanes"]
+            )
+            phases.update(
+                solver=label,
+                raw_env_steps_per_s=ceiling["env_steps_per_s"],
+                ratio_to_raw=phases["train_env_steps_per_s"] / ceiling["env_steps_per_s"],
+            )
+            result["tdpo"].append(phases)
+            log(
+                f"tdpo {name} [{label}]: iteration {phases['iteration_s']:.3g} s, "
+                f"{phases['ratio_to_raw']:.2f} of raw"
+            )
+        last = list(solvers.items())[-1]
+        if settings.seeds > 1:
+            for seeds in (1, settings.seeds):
+                result["sweep"].append(
+                    {
+                        **sweep_speedup(name, last[1], tdpo, seeds, settings.repeats),
+                        "solver": last[0],
+                    }
+                )
+        if settings.ppo:
+            horizon = settings.horizon or envs.make(name).tdpo_defaults["horizon"]
+            row = brax_ppo(name, overrides, settings.ppo_lanes, horizon)
+            result["ppo"].append({**row, "solver": label})
+    result["peak_memory_bytes"] = peak_memory_bytes()
+    return result
+
+
+def format_tables(result: dict[str, Any]) -> str:
+    """The bench result as plain-text tables."""
+    lines = [f"device {result['device']}, jax {result['jax']}", "", "raw env"]
+    lines.append(f"{'env':<18}{'solver':>8}{'lanes':>8}{'steps/s':>12}{'µs/step':>10}")
+    for r in result["raw"]:
+        lines.append(
+            f"{r['env']:<18}{r['solver']:>8}{r['lanes']:>8}"
+            f"{r['env_steps_per_s']:>12.4g}{r['step_latency_us']:>10.1f}"
+        )
+    lines += ["", "TDPO iteration (s)"]
+    cols = (
+        "sampling_s",
+        "surrogate_cg_s",
+        "line_search_s",
+        "explorer_s",
+        "iteration_s",
+        "iteration_compile_s",
+        "train_env_steps_per_s",
+        "ratio_to_raw",
+    )
+    lines.append(f"{'env':<18}{'solver':>8}" + "".join(f"{c.removesuffix('_s'):>14}" for c in cols))
+    for r in result["tdpo"]:
+        lines.append(f"{r['env']:<18}{r['solver']:>8}" + "".join(f"{r[c]:>14.4g}" for c in cols))
+    if result["sweep"]:
+        lines += ["", "seeds vmapped in one iteration"]
+        for r in result["sweep"]:
+            lines.append(
+                f"{r['env']:<18}{r['seeds']:>4} seeds {r['train_env_steps_per_s']:>12.4g} "
+                f"steps/s, iteration {r['iteration_s']:.4g} s"
+            )
+    for r in result["ppo"]:
+        lines.append(
+            f"Brax PPO {r['env']} [{r['solver']}] {r['lanes']} lanes: "
+            f"{r['env_steps_per_s']:.4g} env steps/s"
+        )
+    if result["peak_memory_bytes"] is not None:
+        lines.append(f"peak device memory {result['peak_memory_bytes'] / 2**30:.2f} GiB")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    from tdpo_jax.cli import bench_main
+
+    bench_main()

@@ -1,0 +1,44 @@
+"""`python -m tdpo_jax.bench` end to end on CPU at toy sizes."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from tdpo_jax.bench import BenchSettings, format_tables, run_bench
+
+
+@pytest.fixture(scope="module")
+def result():
+    settings = BenchSettings(envs=("pendulum_nlr_v1",), lanes=(4,), raw_steps=10, num_pairs=4,
+                             horizon=20, seeds=2, repeats=1, ppo_lanes=8)  # fmt: skip
+    return run_bench(settings, log=lambda _: None)
+
+
+def test_bench_measures_every_section(result):
+    assert result["device"].startswith("cpu")
+    assert {r["lanes"] for r in result["raw"]} == {4, 8}  # the asked lanes and 2N
+    for row in result["raw"]:
+        assert row["env_steps_per_s"] > 0 and row["step_latency_us"] > 0
+    (tdpo,) = result["tdpo"]
+    phases = [tdpo[k] for k in ("sampling_s", "surrogate_cg_s", "line_search_s", "explorer_s")]
+    assert all(t > 0 for t in phases)
+    assert tdpo["env_steps_per_iteration"] == (2 * 4 + 9 * 24) * 20
+    ceiling = next(r for r in result["raw"] if r["lanes"] == tdpo["sampling_lanes"])
+    assert tdpo["ratio_to_raw"] == pytest.approx(
+        tdpo["train_env_steps_per_s"] / ceiling["env_steps_per_s"]
+    )
+    assert [r["seeds"] for r in result["sweep"]] == [1, 2]
+    assert result["ppo"][0]["env_steps_per_s"] > 0
+    assert "Brax PPO" in format_tables(result)
+    json.dumps(result)  # JSON-ready
+
+
+def test_bench_cli_rejects_bad_input():
+    run = subprocess.run(
+        [sys.executable, "-m", "tdpo_jax.bench", "--envs", "nope", "--lanes", "0"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert run.returncode == 2
+    assert "unknown env(s) ['nope']" in run.stderr and "'lanes': 0" in run.stderr
