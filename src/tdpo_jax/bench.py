@@ -250,46 +250,40 @@ def run_bench(settings: BenchSettings, log: Callable[[str], None] = print) -> di
     }
     for name in settings.envs:
         solvers = solver_settings(name, settings.solvers)
-        for label, overrides in solvers.items():
-            phases = tdpo_phases(name, overrides, tdpo, settings.repeats)
-            lanes = sorted({*settings.lanes, phases["sampling_lanes"]})
-            for n in lanes:
-                row = raw_env(name, overrides, n, settings.raw_steps, settings.repeats)
-                result["raw"].append({**row, "solver": label})
+        # TDPO runs with the env's own settings (the last label: 'ours' or 'n/a'); the raw
+        # ceiling is measured for every setting, at the asked lane counts and at TDPO's 2N.
+        label, overrides = list(solvers.items())[-1]
+        phases = tdpo_phases(name, overrides, tdpo, settings.repeats)
+        log(f"tdpo {name} [{label}]: iteration {phases['iteration_s']:.3g} s")
+        for solver, solver_overrides in solvers.items():
+            for n in sorted({*settings.lanes, phases["sampling_lanes"]}):
+                row = raw_env(name, solver_overrides, n, settings.raw_steps, settings.repeats)
+                result["raw"].append({**row, "solver": solver})
                 log(
-                    f"raw {name} [{label}] {n} lanes: {row['env_steps_per_s']:.3g} steps/s, "
+                    f"raw {name} [{solver}] {n} lanes: {row['env_steps_per_s']:.3g} steps/s, "
                     f"{row['step_latency_us']:.1f} µs/step"
                 )
-            ceiling = next(
-                r
-                for r in result["raw"]
-                if r["env"] == name
-                and r["solver"] == label
-                and r["lanes"] == phases["sampling_lanes"]
-            )
-            phases.update(
-                solver=label,
-                raw_env_steps_per_s=ceiling["env_steps_per_s"],
-                ratio_to_raw=phases["train_env_steps_per_s"] / ceiling["env_steps_per_s"],
-            )
-            result["tdpo"].append(phases)
-            log(
-                f"tdpo {name} [{label}]: iteration {phases['iteration_s']:.3g} s, "
-                f"{phases['ratio_to_raw']:.2f} of raw"
-            )
-        last = list(solvers.items())[-1]
+        ceiling = next(
+            r["env_steps_per_s"]
+            for r in result["raw"]
+            if (r["env"], r["solver"], r["lanes"]) == (name, label, phases["sampling_lanes"])
+        )
+        phases.update(
+            solver=label,
+            raw_env_steps_per_s=ceiling,
+            ratio_to_raw=phases["train_env_steps_per_s"] / ceiling,
+        )
+        result["tdpo"].append(phases)
         if settings.seeds > 1:
             for seeds in (1, settings.seeds):
-                result["sweep"].append(
-                    {
-                        **sweep_speedup(name, last[1], tdpo, seeds, settings.repeats),
-                        "solver": last[0],
-                    }
-                )
+                row = sweep_speedup(name, overrides, tdpo, seeds, settings.repeats)
+                result["sweep"].append({**row, "solver": label})
+                log(f"sweep {name}: {seeds} seed(s), iteration {row['iteration_s']:.3g} s")
         if settings.ppo:
             horizon = settings.horizon or envs.make(name).tdpo_defaults["horizon"]
             row = brax_ppo(name, overrides, settings.ppo_lanes, horizon)
             result["ppo"].append({**row, "solver": label})
+            log(f"ppo {name}: {row['env_steps_per_s']:.3g} env steps/s")
     result["peak_memory_bytes"] = peak_memory_bytes()
     return result
 
@@ -303,20 +297,16 @@ def format_tables(result: dict[str, Any]) -> str:
             f"{r['env']:<18}{r['solver']:>8}{r['lanes']:>8}"
             f"{r['env_steps_per_s']:>12.4g}{r['step_latency_us']:>10.1f}"
         )
-    lines += ["", "TDPO iteration (s)"]
-    cols = (
-        "sampling_s",
-        "surrogate_cg_s",
-        "line_search_s",
-        "explorer_s",
-        "iteration_s",
-        "iteration_compile_s",
-        "train_env_steps_per_s",
-        "ratio_to_raw",
-    )
-    lines.append(f"{'env':<18}{'solver':>8}" + "".join(f"{c.removesuffix('_s'):>14}" for c in cols))
+    lines += [
+        "",
+        "TDPO iteration: phase times (s), compile (s), training env steps/s, ratio to raw",
+    ]
+    cols = {"sampling_s": "sampling", "surrogate_cg_s": "grad+CG", "line_search_s": "line srch",
+            "explorer_s": "explorer", "iteration_s": "iteration", "iteration_compile_s": "compile",
+            "train_env_steps_per_s": "steps/s", "ratio_to_raw": "/raw"}  # fmt: skip
+    lines.append(f"{'env':<18}{'solver':>8}" + "".join(f"{c:>11}" for c in cols.values()))
     for r in result["tdpo"]:
-        lines.append(f"{r['env']:<18}{r['solver']:>8}" + "".join(f"{r[c]:>14.4g}" for c in cols))
+        lines.append(f"{r['env']:<18}{r['solver']:>8}" + "".join(f"{r[c]:>11.4g}" for c in cols))
     if result["sweep"]:
         lines += ["", "seeds vmapped in one iteration"]
         for r in result["sweep"]:
