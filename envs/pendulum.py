@@ -127,7 +127,43 @@ class PendulumState(NamedTuple):
     held_reward: jax.Array  # []  ρ-compounded rewards since the last payment (reward_every > 1)
 
 
-class Pendulum(Env):
+class PendulumFamily(Env):
+    """What every pendulum env shares: observation (cos θ, sin θ, θ̇), one torque, pure JAX, and
+    TDPO defaults from the subclass's `tdpo_scales()` (β, α) and its config's T, γ and dt."""
+
+    _config: Any  # the subclass's frozen config (episode_length, discount, dt, ...)
+
+    def tdpo_scales(self) -> tuple[float, float]:
+        """(β, α): the action and per-step reward scales of appendix C.9."""
+        raise NotImplementedError
+
+    @property
+    def observation_size(self) -> int:
+        return 3
+
+    @property
+    def action_size(self) -> int:
+        return 1
+
+    @property
+    def backend(self) -> str:
+        return "jax"
+
+    @property
+    def tdpo_defaults(self) -> dict[str, Any]:
+        """TDPO settings for this variant; the β/α derivation is in the class docstring."""
+        cfg = self._config
+        action_scale, reward_scale = self.tdpo_scales()
+        return pendulum_tdpo_defaults(
+            horizon=cfg.episode_length,
+            discount=cfg.discount,
+            dt=cfg.dt,
+            action_scale=action_scale,
+            reward_scale=reward_scale,
+        )
+
+
+class Pendulum(PendulumFamily):
     """Gym's stand-up pendulum as a pure Brax env (observation (cos θ, sin θ, θ̇), one torque).
 
     Delay (E5, `action_delay = d`): the state keeps a FIFO of the last d commands, pre-filled
@@ -211,29 +247,9 @@ class Pendulum(Env):
         pay = (step % k == 0) | last
         return jnp.where(pay, held, 0.0), jnp.where(pay, 0.0, held)
 
-    @property
-    def observation_size(self) -> int:
-        return 3
-
-    @property
-    def action_size(self) -> int:
-        return 1
-
-    @property
-    def backend(self) -> str:
-        return "jax"
-
-    @property
-    def tdpo_defaults(self) -> dict[str, Any]:
-        """TDPO settings for this variant; the β/α derivation is in the class docstring."""
-        cfg = self._config
-        return pendulum_tdpo_defaults(
-            horizon=cfg.episode_length,
-            discount=cfg.discount,
-            dt=cfg.dt,
-            action_scale=cfg.max_torque,
-            reward_scale=STAND_UP_REWARD_GAP,
-        )
+    def tdpo_scales(self) -> tuple[float, float]:
+        """(β, α) = (torque limit, STAND_UP_REWARD_GAP); see the class docstring."""
+        return self._config.max_torque, STAND_UP_REWARD_GAP
 
 
 def _delay(queue: jax.Array, command: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from brax.envs.base import Env, State
+from brax.envs.base import State
 
-from tdpo_jax.envs.pendulum import pendulum_tdpo_defaults
+from tdpo_jax.envs.pendulum import PendulumFamily
 from tdpo_jax.envs.pendulum_dynamics import clip_torque, euler_step, observe, uniform_initial_state
 
 # The terminal reward is C_R·R with C_R = PER_STEP_SCALE·(1−γ^T)/((1−γ)γ^T): after discounting it
@@ -151,7 +151,7 @@ def null_reward_gap(config: NLRPendulumConfig) -> float:
     return PER_STEP_SCALE * (0.1 + abs(config.theta_offset) / math.pi)
 
 
-class NLRPendulum(Env):
+class NLRPendulum(PendulumFamily):
     """The NLR pendulum as a pure Brax env (observation (cos θ, sin θ, θ̇), one torque).
 
     Each step records θ_{t+1} − π in the state's signal buffer; the last step (t + 1 = T) pays
@@ -225,26 +225,6 @@ class NLRPendulum(Env):
             metrics=metrics,
         )
 
-    @property
-    def observation_size(self) -> int:
-        return 3
-
-    @property
-    def action_size(self) -> int:
-        return 1
-
-    @property
-    def backend(self) -> str:
-        return "jax"
-
-    @property
-    def tdpo_defaults(self) -> dict[str, Any]:
-        """TDPO settings for this variant; the β/α derivation is in the class docstring."""
-        cfg = self._config
-        return pendulum_tdpo_defaults(
-            horizon=cfg.episode_length,
-            discount=cfg.discount,
-            dt=cfg.dt,
-            action_scale=swing_torque(cfg),
-            reward_scale=null_reward_gap(cfg),
-        )
+    def tdpo_scales(self) -> tuple[float, float]:
+        """(β, α) = (`swing_torque`, `null_reward_gap`); see the class docstring."""
+        return swing_torque(self._config), null_reward_gap(self._config)
