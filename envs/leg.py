@@ -1,0 +1,267 @@
+"""The MIT Cheetah leg drop-and-stand task in MuJoCo MJX, step for step as the reference (§6).
+
+Reference: code_tdpo cleg/src/SimIF.cpp (what `envs/libRollout.so` simulates). One inner step k
+(4 kHz; `step` runs `inner_per_outer` of them per action, holding the action):
+
+1. torque delay: d_k = c_{max(k−4, 0)} (the line is pre-filled with the first command);
+2. applied torque u_k = sat(y_k, |ω_true(s_k)|): the motor state BEFORE this step's update, the
+   noise-free speed of s_k;
+3. motor update (y, ẏ)_{k+1}: exact 2nd-order ODE solution with target d_k;
+4. ctrl ← u_k; `mjx.step` (= mj_step1 + mj_step2: forward at s_k, then Euler to s_{k+1});
+5. r(s_k) from the kinematics of s_k (the forward pass of step 4), o(s_k), τ = u_{k−1},
+   τ_old = u_{k−2}; pushed into a 3-step delay line;
+6. o(s_{k+1}) with noise row noise_index + k, pushed into a 4-step delay line.
+After action c_k the agent so gets o(s_{k−3}) and r(s_{k−3}); reset's o(s_0) comes back after
+steps 0-3. With observation_delay = 0 (the "easy" variants) the reference builds with
+mjstep1_after_mjstep: the reward is r(s_{k+1}) on o(s_{k+1}), undelayed.
+
+Solver settings (LegConfig.solver_*: 8 Newton iterations, 4 line-search iterations, tolerance
+1e-8). The constraint set is tiny (3 friction-loss rows, 2 pyramidal contacts), so Newton
+converges in a few iterations; MuJoCo's default budget (100/50) only costs latency: under vmap MJX
+runs the solver loop until every lane of the batch has converged or the budget is spent (one hard
+lane makes the batch pay) and always runs the whole line-search budget. Measured with
+experiments/bench_env.py (results/bench_env_gpu.json, results/bench_env_cpu.json):
+* agreement with the converged C engine (float64, two open-loop drops with ground impact, 4000
+  steps): max |Δqpos| 2.0e-9, |Δqvel| 4.3e-7 for 100/50, 8/4, 6/3 and 8/4 at tolerance 1e-6
+  alike; 4/4 is off by 1.6e-2 (1.0 rad/s), 2/2 by 4.6 and 1/1 by 5.7 (5/5: 3.5e-2 over 8000
+  steps). 6 iterations is the smallest budget that keeps the agreement; 8 leaves a margin for
+  contact states harder than these drops, while 4 line-search iterations cost nothing in it;
+* latency of one batched step, float32, B = 4096, NVIDIA H200: 6.90 ms at 100/50, 1.21 ms at 8/4
+  (5.7× less; 3.4e6 env steps/s), 1.09 ms at 6/3, 1.11 ms at 4/4; leg_100hz (40 inner steps per
+  env step) 286.5 ms vs 49.2 ms. On 2 shared CPU cores, B = 64: 1.71 ms vs 0.57 ms. The last
+  10% (6/3) is not worth the margin.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env, State
+from mujoco import mjx
+
+from tdpo_jax.envs import leg_physics as physics
+from tdpo_jax.envs.base import scaled_tdpo_defaults
+from tdpo_jax.envs.leg_config import LegConfig
+from tdpo_jax.envs.leg_delay import delay_line, push
+from tdpo_jax.envs.leg_motor import MotorState, dyno_saturation, integrate_motor, motor_roots
+from tdpo_jax.envs.leg_observation import noise_row, noise_table, observe
+from tdpo_jax.envs.leg_reward import RewardInputs, reward_terms, reward_vector, unstable_reward
+
+# reference train.py:56-58: act_x = β = 45 N·m, rew_x = α = 75 (appendix C.9 scaling rule).
+ACTION_SCALE, REWARD_SCALE = 45.0, 75.0
+# The reference perturbation window, 10 steps at 4 kHz (train.py:74 d1), as a duration.
+WINDOW_TIME = 0.0025
+PHYSICS_METRICS = (
+    "theta_hip", "theta_knee", "omega_hip", "omega_knee", "hip_z", "knee_z", "foot_z",
+    "foot_x", "torque_hip", "torque_knee", "ground_force",
+)  # fmt: skip
+
+
+class LegState(NamedTuple):
+    """Everything the leg carries between steps (the Brax State's `pipeline_state`)."""
+
+    data: mjx.Data  # physics at s_k; derived fields are from the forward pass at s_{k−1}
+    motor: MotorState  # (y_k, ẏ_k), [2] each
+    torque_buffer: jax.Array  # [Dτ+1, 2] torque commands, oldest first
+    obs_buffer: jax.Array  # [Do+1, 4] observations, oldest first
+    reward_buffer: jax.Array  # [Dr+1, 1+terms] (reward, terms…), oldest first
+    obs_now: jax.Array  # [4] o(s_k), undelayed (what r(s_k) reads)
+    torque_prev: jax.Array  # [2] u_{k−1}, applied torque of the previous step
+    torque_prev2: jax.Array  # [2] u_{k−2}
+    touched: jax.Array  # [] bool, the foot has touched the ground (simplified reward's latch)
+    step: jax.Array  # [] int32, inner steps taken, k
+    noise_index: jax.Array  # [] int32, the episode's noise-table offset
+    stable: jax.Array  # [] bool, no NaN so far (after a NaN the physics freezes)
+
+
+class Leg(Env):
+    """MIT Cheetah leg on a slider, dropped from 0.4-0.8 m, rewarded for standing (ENV_LEG.md §6).
+
+    Observation (θ_hip, θ_knee, ω̃_hip, ω̃_knee), action: torque commands (N·m, unclipped).
+    `metrics` hold the reward's terms (delayed and averaged exactly like the reward) and, under
+    PHYSICS_METRICS, the state s_k that the last applied torque u_k acted on (undelayed).
+    """
+
+    def __init__(self, config: LegConfig):
+        self.config = config
+        self.mj_model = physics.load_mj_model(config)
+        self.sys = mjx.put_model(self.mj_model, impl="jax")
+        self.ids = physics.leg_ids(self.mj_model, self.sys)
+        self._data0 = mjx.make_data(self.sys)
+        self._noise = jnp.asarray(noise_table() if config.obs_noise else noise_table() * 0.0)
+        self._roots = motor_roots(config.motor_period, config.motor_overshoot)
+        self._terms = reward_terms(config)
+
+    @classmethod
+    def default_config(cls) -> LegConfig:
+        return LegConfig()
+
+    @property
+    def tdpo_defaults(self) -> dict[str, Any]:
+        """Reference TDPO settings (REFERENCE_TDPO.md §1) carried over to this variant.
+
+        γ = 1 − 1/horizon_ with T = 2·horizon_ (train.py:67-69), i.e. γ = 1 − 2/T: 0.99975 at
+        4 kHz (T 8000), 0.99 at 100 Hz (T 200), both an effective horizon of 1 s. The window is
+        the reference's 2.5 ms of perturbation in steps, at least 1: at 100 Hz a single 10 ms
+        step, the only length for which δ = ε holds exactly (the 2 ms of delays are shorter than
+        one step, so a perturbed step already changes the next observation).
+        """
+        horizon = self.config.episode_outer_steps
+        return {
+            **scaled_tdpo_defaults(ACTION_SCALE, REWARD_SCALE),
+            "horizon": horizon,
+            "discount": 1.0 - 2.0 / horizon,
+            "num_pairs": 252,
+            "window": max(1, round(WINDOW_TIME * self.config.outer_rate)),
+            "cg_damping": 2.0,
+        }
+
+    @property
+    def observation_size(self) -> int:
+        return 4
+
+    @property
+    def action_size(self) -> int:
+        return 2
+
+    @property
+    def backend(self) -> str:
+        return "mjx"
+
+    def reset(self, rng: jax.Array) -> State:
+        """Draws the initial state and noise offset from `rng` (§6.7) and returns o(s_0)."""
+        cfg, ids = self.config, self.ids
+        keys = jax.random.split(rng, 7)
+        ranges = (cfg.pos_slider_init, cfg.theta_hip_init, cfg.theta_knee_init,
+                  cfg.vel_slider_init, cfg.omega_hip_init, cfg.omega_knee_init)  # fmt: skip
+        draws = [jax.random.uniform(k, (), self._data0.qpos.dtype, lo, hi)
+                 for k, (lo, hi) in zip(keys[:6], ranges, strict=True)]  # fmt: skip
+        noise_index = jax.random.randint(keys[6], (), *cfg.noise_index_range, dtype=jnp.int32)
+        order = jnp.array([ids.qpos_slider, *ids.qpos_joints])
+        qpos = self._data0.qpos.at[order].set(jnp.stack(draws[:3]))
+        qvel = self._data0.qvel.at[order].set(jnp.stack(draws[3:]))
+        data = mjx.forward(self.sys, self._data0.replace(qpos=qpos, qvel=qvel))
+        obs = self._observe(data, noise_index, jnp.int32(-1))
+        zeros2 = jnp.zeros(2, qpos.dtype)
+        state = LegState(
+            data=data,
+            motor=MotorState(zeros2, zeros2),
+            torque_buffer=delay_line(zeros2, cfg.torque_delay_steps),
+            obs_buffer=delay_line(obs, cfg.obs_delay_steps),
+            reward_buffer=delay_line(
+                jnp.zeros(1 + len(self._terms), qpos.dtype), max(cfg.obs_delay_steps - 1, 0)
+            ),
+            obs_now=obs,
+            torque_prev=zeros2,
+            torque_prev2=zeros2,
+            touched=jnp.zeros((), bool),
+            step=jnp.zeros((), jnp.int32),
+            noise_index=noise_index,
+            stable=jnp.ones((), bool),
+        )
+        no_reward = jnp.zeros(1 + len(self._terms), qpos.dtype)
+        metrics = self._metrics(no_reward, self._physics_metrics(data, data, zeros2))
+        zero = jnp.zeros((), qpos.dtype)
+        return State(pipeline_state=state, obs=obs, reward=zero, done=zero, metrics=metrics)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """Applies `action` for `inner_per_outer` inner steps; reward = mean of their rewards."""
+        n = self.config.inner_per_outer
+
+        def inner(leg: LegState, _: None) -> tuple[LegState, tuple]:
+            return self._inner_step(leg, action)
+
+        if n == 1:
+            leg, (rewards, obs, phys) = inner(state.pipeline_state, None)
+        else:
+            leg, (rewards, obs, phys) = jax.lax.scan(inner, state.pipeline_state, None, length=n)
+            rewards, obs = jnp.mean(rewards, axis=0), obs[-1]
+            phys = jax.tree.map(lambda x: x[-1], phys)
+        done = (leg.step >= self.config.episode_inner_steps).astype(obs.dtype)
+        return State(
+            pipeline_state=leg,
+            obs=obs,
+            reward=rewards[0],
+            done=done,
+            metrics=self._metrics(rewards, phys),
+            info=state.info,
+        )
+
+    def _inner_step(self, s: LegState, command: jax.Array) -> tuple[LegState, tuple]:
+        """One inner step k (module docstring, items 1-6)."""
+        cfg, ids = self.config, self.ids
+        first = s.step == 0
+        torque_buffer, target = push(s.torque_buffer, command.astype(s.obs_now.dtype), first)
+        omega = s.data.qvel[jnp.array(ids.dof_joints)]
+        requested = s.motor.torque if cfg.use_motor_model else target
+        applied = cfg.output_torque_scale * dyno_saturation(requested, jnp.abs(omega))
+        motor = s.motor
+        if cfg.use_motor_model:
+            motor = integrate_motor(s.motor, target, cfg.inner_dt, *self._roots)
+        stepped = physics.physics_step(
+            self.sys, s.data.replace(ctrl=applied), cfg.physics_per_inner
+        )
+        stable = s.stable & physics.is_finite(stepped)
+        data = physics.freeze_unstable(stable, stepped, s.data)
+        obs_next = jnp.where(stable, self._observe(data, s.noise_index, s.step), s.obs_now)
+        if cfg.obs_delay_steps > 0:  # separate_mjstep1_mjstep2: r(s_k), force of solve at s_{k−1}
+            kin, solved, reward_obs, reward_ok = stepped, s.data, s.obs_now, s.stable
+        else:  # mjstep1_after_mjstep: r(s_{k+1}), force of the solve at s_k
+            kin, solved = physics.refresh_positions(self.sys, data), data
+            reward_obs, reward_ok = obs_next, stable
+        force_z, in_contact = physics.foot_force_z(self.sys, solved, kin, ids.ncon)
+        touched = s.touched | in_contact
+        inputs = self._reward_inputs(kin, reward_obs, s, force_z, touched)
+        rewards = jnp.where(
+            reward_ok, reward_vector(inputs, cfg), unstable_reward(cfg, applied.dtype)
+        )
+        reward_buffer, rewards = push(s.reward_buffer, rewards, first)
+        obs_buffer, obs = push(s.obs_buffer, obs_next)
+        leg = LegState(
+            data, motor, torque_buffer, obs_buffer, reward_buffer, obs_next, applied,
+            s.torque_prev, touched, s.step + 1, s.noise_index, stable,
+        )  # fmt: skip
+        return leg, (rewards, obs, self._physics_metrics(s.data, stepped, applied))
+
+    def _observe(self, data: mjx.Data, noise_index: jax.Array, step: jax.Array) -> jax.Array:
+        ids = self.ids
+        noise = noise_row(self._noise, noise_index, step)
+        theta = data.qpos[jnp.array(ids.qpos_joints)]
+        omega = data.qvel[jnp.array(ids.dof_joints)]
+        return observe(theta, omega, noise, self.config.omega_noise_scale)
+
+    def _reward_inputs(
+        self, kin: mjx.Data, obs: jax.Array, s: LegState, force_z: jax.Array, touched: jax.Array
+    ) -> RewardInputs:
+        sites = kin.site_xpos
+        return RewardInputs(
+            obs=obs,
+            hip_z=sites[self.ids.site_hip, 2],
+            knee_z=sites[self.ids.site_knee, 2],
+            foot_x=sites[self.ids.site_foot, 0],
+            foot_z=sites[self.ids.site_foot, 2],
+            torque=s.torque_prev,
+            torque_old=s.torque_prev2,
+            foot_force_z=force_z,
+            touched=touched,
+        )
+
+    def _physics_metrics(
+        self, before: mjx.Data, stepped: mjx.Data, applied: jax.Array
+    ) -> dict[str, jax.Array]:
+        """s_k (qpos/qvel of `before`, kinematics and contact solve of `stepped`) and u_k."""
+        ids, sites = self.ids, stepped.site_xpos
+        theta = before.qpos[jnp.array(ids.qpos_joints)]
+        omega = before.qvel[jnp.array(ids.dof_joints)]
+        force = physics.contact_force_z(self.sys, stepped, ids.ncon)
+        values = (theta[0], theta[1], omega[0], omega[1], sites[ids.site_hip, 2],
+                  sites[ids.site_knee, 2], sites[ids.site_foot, 2], sites[ids.site_foot, 0],
+                  applied[0], applied[1], jnp.sum(force))  # fmt: skip
+        return dict(zip(PHYSICS_METRICS, values, strict=True))
+
+    def _metrics(self, rewards: jax.Array, phys: dict[str, jax.Array]) -> dict[str, jax.Array]:
+        dtype = phys["theta_hip"].dtype
+        terms = {f"reward/{n}": rewards[1 + i].astype(dtype) for i, n in enumerate(self._terms)}
+        return {**terms, **phys}
