@@ -229,8 +229,16 @@ class BenchSettings:
     """Compute in float64."""
 
 
-def run_bench(settings: BenchSettings, log: Callable[[str], None] = print) -> dict[str, Any]:
-    """Measures what `settings` names on the default device; returns a JSON-ready dict."""
+def run_bench(
+    settings: BenchSettings,
+    log: Callable[[str], None] = print,
+    save: Callable[[dict[str, Any]], None] = lambda _: None,
+) -> dict[str, Any]:
+    """Measures what `settings` names on the default device; returns a JSON-ready dict.
+
+    `save(result)` is called after every measurement, so a long run that is cut off keeps what
+    it measured so far.
+    """
     tdpo = {
         k: v
         for k, v in (("num_pairs", settings.num_pairs), ("horizon", settings.horizon))
@@ -274,16 +282,25 @@ def run_bench(settings: BenchSettings, log: Callable[[str], None] = print) -> di
             ratio_to_raw=phases["train_env_steps_per_s"] / ceiling,
         )
         result["tdpo"].append(phases)
+        save(result)
         if settings.seeds > 1:
-            for seeds in (1, settings.seeds):
-                row = sweep_speedup(name, overrides, tdpo, seeds, settings.repeats)
-                result["sweep"].append({**row, "solver": label})
-                log(f"sweep {name}: {seeds} seed(s), iteration {row['iteration_s']:.3g} s")
+            # One seed is the plain iteration timed above; S seeds are one vmapped iteration.
+            single = {"env": name, "seeds": 1, "iteration_s": phases["iteration_s"],
+                      "compile_s": phases["iteration_compile_s"],
+                      "train_env_steps_per_s": phases["train_env_steps_per_s"]}  # fmt: skip
+            row = sweep_speedup(name, overrides, tdpo, settings.seeds, settings.repeats)
+            row["speedup_over_one_seed"] = (
+                row["train_env_steps_per_s"] / single["train_env_steps_per_s"]
+            )
+            result["sweep"] += [{**single, "solver": label}, {**row, "solver": label}]
+            log(f"sweep {name}: {settings.seeds} seeds, iteration {row['iteration_s']:.3g} s")
+            save(result)
         if settings.ppo:
             horizon = settings.horizon or envs.make(name).tdpo_defaults["horizon"]
             row = brax_ppo(name, overrides, settings.ppo_lanes, horizon)
             result["ppo"].append({**row, "solver": label})
             log(f"ppo {name}: {row['env_steps_per_s']:.3g} env steps/s")
+            save(result)
     result["peak_memory_bytes"] = peak_memory_bytes()
     return result
 

@@ -221,8 +221,12 @@ def bench_main(argv: list[str] | None = None) -> None:
     if problems:
         print("error: " + "; ".join(problems), file=sys.stderr)
         sys.exit(2)
-    result = run_bench(args)
+
+    def save(result: dict) -> None:
+        if args.json is not None:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(result, indent=2))
+
+    result = run_bench(args, save=save)
+    save(result)
     print(format_tables(result))
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2))
