@@ -35,7 +35,7 @@ from tdpo_jax.envs.leg_reward import reward_terms  # noqa: E402
 from tdpo_jax.evaluate import plot_episode  # noqa: E402
 from tdpo_jax.policy import apply_policy, load_policy  # noqa: E402
 
-AGENTS = Path(__file__).resolve().parents[2] / "shared" / "data" / "reference_agents"
+AGENTS = Path(__file__).resolve().parents[1] / "experiments" / "reference_agents"
 REFERENCE_PAYOFF = {"leg_4khz_step39997440000": -7.1, "leg_4khz_step80640000": -72.0}
 # ENV_LEG.md §6.4 check table: rows |ω| (rad/s), columns commanded torque (N·m; last is "≥ 10")
 TABLE_OMEGA, TABLE_TORQUE = [0.0, 20.0, 30.0, 40.0], [0.0, 0.5, 1.0, 2.0, 5.0, 8.0, 10.0]

@@ -21,7 +21,7 @@ from tdpo_jax import envs
 from tdpo_jax.evaluate import evaluate_policy
 from tdpo_jax.policy import load_policy
 
-AGENTS = Path(__file__).resolve().parents[2] / "shared" / "data" / "reference_agents"
+AGENTS = Path(__file__).resolve().parents[1] / "experiments" / "reference_agents"
 EPISODES = 8
 BANDS = {
     "leg_4khz_step39997440000": (-7.1 - 4.0, -7.1 + 4.0),
@@ -33,8 +33,6 @@ BANDS = {
 @pytest.mark.parametrize("agent", sorted(BANDS))
 def test_reference_agent_payoff_is_in_the_logged_band(agent):
     path = AGENTS / f"{agent}.npz"
-    if not path.exists():
-        pytest.skip(f"reference agent {path} not available")
     env = envs.make("leg")
     defaults = env.tdpo_defaults
     stats = evaluate_policy(env, load_policy(path, jnp.float32), jax.random.PRNGKey(0), EPISODES,
