@@ -4,6 +4,8 @@ One float64 episode of the 4 kHz leg (shortened to 40 steps) under two command s
 differ by one impulse is recorded once; the tests read the recording against §6.3's predictions.
 """
 
+import importlib.resources
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -15,7 +17,7 @@ from tdpo_jax.envs.leg_motor import MotorState, dyno_saturation, integrate_motor
 STEPS, IMPULSE_AT = 40, 10
 FIRST, BASE, IMPULSE = [1.0, -0.5], [0.3, 0.6], [3.0, -3.0]
 TABLE = np.loadtxt(
-    __import__("importlib.resources").resources.files("tdpo_jax.envs") / "leg_omega_noise.csv",
+    importlib.resources.files("tdpo_jax.envs") / "leg_omega_noise.csv",
     delimiter=",",
     skiprows=1,
 )
