@@ -11,8 +11,17 @@ from tdpo_jax.bench import BenchSettings, format_tables, run_bench
 
 @pytest.fixture(scope="module")
 def result():
-    settings = BenchSettings(envs=("pendulum_nlr_v1",), lanes=(4,), raw_steps=10, num_pairs=4,
-                             horizon=20, seeds=2, repeats=1, ppo_lanes=8)  # fmt: skip
+    settings = BenchSettings(
+        envs=("pendulum_nlr_v1",),
+        lanes=(4,),
+        raw_steps=10,
+        raw_settle_steps=3,
+        num_pairs=4,
+        horizon=20,
+        seeds=2,
+        repeats=1,
+        ppo_lanes=8,
+    )
     return run_bench(settings, log=lambda _: None)
 
 

@@ -62,29 +62,37 @@ def solver_settings(env_name: str, which: tuple[str, ...]) -> dict[str, dict[str
     return {label: (DEFAULT_SOLVER if label == "default" else {}) for label in which}
 
 
-def raw_env(env_name: str, overrides: dict, lanes: int, steps: int, repeats: int) -> dict:
-    """Raw greedy-rollout throughput and per-batched-step latency of `env_name` at `lanes`."""
+def raw_env(
+    env_name: str, overrides: dict, lanes: int, steps: int, repeats: int, settle_steps: int = 0
+) -> dict:
+    """Raw greedy-rollout throughput and per-batched-step latency of `env_name` at `lanes`.
+
+    The timed scan starts after `settle_steps` untimed steps from reset: the leg falls for its
+    first ~0.3 s (1200 steps at 4 kHz) and the contact solver only works once it has landed.
+    """
     env = envs.make(env_name, **overrides)
     config, hparams = for_env(env)
     params = init_train_state(config, env, jax.random.PRNGKey(0), hparams).params
 
-    def run(keys: jax.Array) -> jax.Array:
-        def lane(key: jax.Array) -> jax.Array:
-            def step(state, _):
-                state = env.step(state, apply_policy(params, state.obs))
-                return state, state.reward
+    def scan(states, length: int):
+        def step(state, _):
+            state = jax.vmap(env.step)(
+                state, jax.vmap(lambda o: apply_policy(params, o))(state.obs)
+            )
+            return state, state.reward
 
-            _, rewards = jax.lax.scan(step, env.reset(key), None, length=steps)
-            return jnp.sum(rewards)
+        states, rewards = jax.lax.scan(step, states, None, length=length)
+        return states, jnp.sum(rewards, axis=0)
 
-        return jax.vmap(lane)(keys)
-
-    keys = jax.random.split(jax.random.PRNGKey(1), lanes)
-    compile_s, run_s = timed(jax.jit(run), keys, repeats=repeats)
+    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(1), lanes))
+    if settle_steps:
+        states, _ = jax.jit(scan, static_argnums=1)(states, settle_steps)
+    compile_s, run_s = timed(jax.jit(lambda s: scan(s, steps)[1]), states, repeats=repeats)
     return {
         "env": env_name,
         "lanes": lanes,
         "steps": steps,
+        "settle_steps": settle_steps,
         "compile_s": compile_s,
         "env_steps_per_s": lanes * steps / run_s,
         "step_latency_us": 1e6 * run_s / steps,
@@ -208,6 +216,8 @@ class BenchSettings:
     """Lane counts of the raw env measurement (the TDPO sampling lane count 2N is added)."""
     raw_steps: int = 200
     """Steps of each raw env scan (latency = scan time / raw_steps)."""
+    raw_settle_steps: int = 0
+    """Untimed steps from reset before the raw scan (e.g. 1600 lets the 4 kHz leg land first)."""
     solvers: tuple[str, ...] = ("default", "ours")
     """MJX solver settings: 'default' = MuJoCo's 100 iterations / 50 line-search iterations,
     'ours' = the env config's defaults. Ignored for envs without an MJX solver."""
@@ -265,7 +275,14 @@ def run_bench(
         log(f"tdpo {name} [{label}]: iteration {phases['iteration_s']:.3g} s")
         for solver, solver_overrides in solvers.items():
             for n in sorted({*settings.lanes, phases["sampling_lanes"]}):
-                row = raw_env(name, solver_overrides, n, settings.raw_steps, settings.repeats)
+                row = raw_env(
+                    name,
+                    solver_overrides,
+                    n,
+                    settings.raw_steps,
+                    settings.repeats,
+                    settings.raw_settle_steps,
+                )
                 result["raw"].append({**row, "solver": solver})
                 log(
                     f"raw {name} [{solver}] {n} lanes: {row['env_steps_per_s']:.3g} steps/s, "
