@@ -1,5 +1,7 @@
 """DeVine sampling: exact zero advantage, vmapped = single branch, shared prefix, branch times."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -115,3 +117,38 @@ def test_coverage_mode_covers_every_step_and_dimension(setup):
     np.testing.assert_allclose(
         batch.sample_weight, batch.advantage.size * hparams.discount**batch.branch_time
     )
+
+
+@pytest.mark.parametrize("per_base", [2, 4])
+def test_shared_base_branches_equal_their_own_pairs(setup, per_base):
+    """K branches on one base: each advantage is its branch minus ITS base at ITS t_i, exactly."""
+    env, params, config, hparams = setup
+    config = dataclasses.replace(config, branches_per_base=per_base)
+    key = jax.random.PRNGKey(4)
+    batch = devine.sample(env, params, log_std(hparams), key, config, hparams)
+    base_keys = jax.random.split(jax.random.split(key, 3)[2], config.num_pairs // per_base)
+    assert len(set(np.asarray(batch.branch_time).tolist())) > config.num_pairs // per_base
+    for i in range(config.num_pairs):
+        kwargs = dict(horizon=config.horizon, discount=hparams.discount,
+                      branch_time=batch.branch_time[i], window=config.window)  # fmt: skip
+        base = rollout(env, params, base_keys[i // per_base], **kwargs)
+        pert = rollout(env, params, base_keys[i // per_base], offset=batch.offset[i], **kwargs)
+        np.testing.assert_allclose(
+            pert.branch_return - base.branch_return, batch.advantage[i], rtol=1e-11, atol=1e-11
+        )
+        np.testing.assert_allclose(base.window_obs, batch.obs[i], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(base.window_actions, batch.base_actions[i], rtol=1e-12)
+        np.testing.assert_allclose(pert.window_actions, batch.perturbed_actions[i], rtol=1e-12)
+        np.testing.assert_allclose(base.discounted_return, batch.base_discounted_return[i])
+    # counted_steps counts each base trajectory once
+    assert int(jnp.sum(batch.base_steps)) == config.num_pairs // per_base * config.horizon
+
+
+def test_shared_base_is_validated(setup):
+    env, _, config, hparams = setup
+    from tdpo_jax.config import validate
+
+    with pytest.raises(ValueError, match="branches_per_base=3"):
+        validate(dataclasses.replace(config, branches_per_base=3), hparams)  # 16 % 3 ≠ 0
+    with pytest.raises(ValueError, match="branches_per_base=2"):
+        validate(dataclasses.replace(config, branches_per_base=2, perturbation="coverage"), hparams)

@@ -121,3 +121,14 @@ def test_trains_a_stock_brax_env():
     assert [row["iteration"] for row in rows] == [1, 2]
     assert all(np.isfinite(row["normalized_payoff"]) for row in rows)
     assert counter.to_int(state.env_steps) == 2 * steps_per_iteration(config, env.action_size)
+
+
+def test_shared_base_training_counts_its_rollouts(tmp_path):
+    """K = 2 branches per base: N + N/2 sampling rollouts per iteration, N/2 counted bases."""
+    env = SmoothOscillator(horizon=10, fixed_init=False)
+    config, hparams = for_env(env, branches_per_base=2, **SMALL)
+    state, rows = fit(config, env, hparams, jax.random.PRNGKey(0), 2, log=lambda _: None)
+    assert steps_per_iteration(config, env.action_size) == (8 + 4 + 9 * 3) * 10
+    assert counter.to_int(state.env_steps) == 2 * steps_per_iteration(config, env.action_size)
+    assert counter.to_int(state.counted_steps) == 2 * 4 * 10
+    assert all(np.isfinite(row["normalized_payoff"]) for row in rows)

@@ -138,7 +138,7 @@ def tdpo_phases(env_name: str, overrides: dict, settings: dict, repeats: int) ->
         "num_pairs": num,
         "horizon": config.horizon,
         "line_search_rollouts": config.line_search_num_coefs * config.line_search_states,
-        "sampling_lanes": 2 * num,
+        "sampling_lanes": num + num // config.branches_per_base,
         "env_steps_per_iteration": per_iteration,
         "sampling_s": t_sample[1],
         "surrogate_cg_s": t_solve[1],
@@ -225,6 +225,8 @@ class BenchSettings:
     """TDPO pairs N (default: the env's); small values make a quick CPU run."""
     horizon: int | None = None
     """TDPO horizon T (default: the env's)."""
+    branches_per_base: int | None = None
+    """K DeVine branches per base rollout (default 1, the reference; see TDPOConfig)."""
     seeds: int = 8
     """Seeds vmapped together in the sweep measurement (compared with 1 seed; 1 skips it)."""
     repeats: int = 3
@@ -251,7 +253,11 @@ def run_bench(
     """
     tdpo = {
         k: v
-        for k, v in (("num_pairs", settings.num_pairs), ("horizon", settings.horizon))
+        for k, v in (
+            ("num_pairs", settings.num_pairs),
+            ("horizon", settings.horizon),
+            ("branches_per_base", settings.branches_per_base),
+        )
         if v is not None
     }
     device = jax.devices()[0]

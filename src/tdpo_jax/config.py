@@ -27,6 +27,11 @@ class TDPOConfig:
     pairs (REFERENCE_TDPO.md §3.3); here all N are independent."""
     window: int = 10
     """L, steps the constant perturbation offset is held (reference: d1)."""
+    branches_per_base: int = 1
+    """K, perturbed branches sharing one base rollout (1: the reference, one base per pair). With
+    K > 1 the N pairs use N/K base rollouts with K branch times each, so an iteration simulates
+    N + N/K rollouts instead of 2N; every advantage is still its own branch minus its own base
+    (the estimator is unchanged, its samples correlated within a base). Reference mode only."""
     perturbation: PerturbationMode = "reference"
     """'reference': t ~ Geometric(1−γ) wrapped, one Gaussian offset on all action dims for L steps.
     'coverage': Theorem 3.1: one action dim, one step, every (t, j) pair once, weighted by γ^t
@@ -100,6 +105,14 @@ def validate(config: TDPOConfig, hparams: HParams) -> None:
         ("horizon", config.horizon, config.horizon >= 1, "an integer ≥ 1"),
         ("num_pairs", config.num_pairs, config.num_pairs >= 1, "an integer ≥ 1"),
         ("window", config.window, 1 <= config.window <= config.horizon, "1 ≤ window ≤ horizon"),
+        (
+            "branches_per_base",
+            config.branches_per_base,
+            config.branches_per_base >= 1
+            and config.num_pairs % config.branches_per_base == 0
+            and (config.branches_per_base == 1 or config.perturbation == "reference"),
+            f"≥ 1, dividing num_pairs={config.num_pairs}, and 1 unless perturbation='reference'",
+        ),
         (
             "perturbation",
             config.perturbation,

@@ -31,7 +31,8 @@ class DeVineBatch(NamedTuple):
     sample_weight: jax.Array  # [N]  1 (reference); N·γ^{t_i} (coverage, Theorem 3.1)
     base_discounted_return: jax.Array  # [N]  η of the base trajectories
     base_undiscounted_return: jax.Array  # [N]
-    base_steps: jax.Array  # [N]  steps before done (reference: done_steps)
+    base_steps: jax.Array  # [N]  steps before done (reference: done_steps); 0 for a shared base
+    # after its first pair, so the sum counts each base trajectory once
 
 
 def num_samples(config: TDPOConfig, action_size: int) -> tuple[int, int]:
@@ -99,6 +100,8 @@ def sample(
             window=window,
         )
 
+    if config.branches_per_base > 1:
+        return _shared_base_batch(run, key_reset, times, offsets, weights, config)
     # Base and perturbed runs in one batch of 2N lanes: a base run is a perturbed run with ε = 0.
     results = jax.vmap(run)(
         jnp.concatenate([reset_keys, reset_keys]),
@@ -118,4 +121,42 @@ def sample(
         base_discounted_return=base.discounted_return,
         base_undiscounted_return=base.undiscounted_return,
         base_steps=base.steps,
+    )
+
+
+def _shared_base_batch(run, key_reset, times, offsets, weights, config) -> DeVineBatch:
+    """N pairs from N/K base rollouts with K branch times each, all N + N/K lanes in one vmap.
+
+    Pair i = (b, k) uses base b = i // K: its perturbed run replays base b's initial state with
+    the offset at t_i, and its advantage is that run's Q(t_i) minus base b's Q at the same t_i.
+    Every lane carries K branch times so that bases and branches share one scan (one sequential
+    T-step loop, not two); a perturbed lane repeats its own t_i K times.
+    """
+    num, k = times.shape[0], config.branches_per_base
+    num_base = num // k
+    base_keys = jax.random.split(key_reset, num_base)
+    lanes = jax.vmap(run)(
+        jnp.concatenate([base_keys, jnp.repeat(base_keys, k, axis=0)]),
+        jnp.concatenate([times.reshape(num_base, k), jnp.repeat(times[:, None], k, axis=1)]),
+        jnp.concatenate([jnp.zeros((num_base, offsets.shape[1]), offsets.dtype), offsets]),
+    )
+    base = jax.tree.map(lambda x: x[:num_base], lanes)
+    pert = jax.tree.map(lambda x: x[num_base:, 0] if x.ndim > 1 else x[num_base:], lanes)
+
+    def flat(x: jax.Array) -> jax.Array:  # [N/K, K, …] → [N, …], pair i = (i // K, i % K)
+        return x.reshape(num, *x.shape[2:])
+
+    # Each base trajectory counts once in counted_steps: its K−1 sharers report 0 steps.
+    first = (jnp.arange(num) % k == 0).astype(base.steps.dtype)
+    return DeVineBatch(
+        obs=flat(base.window_obs),
+        base_actions=flat(base.window_actions),
+        perturbed_actions=pert.window_actions,
+        advantage=pert.branch_return - flat(base.branch_return),
+        offset=offsets,
+        branch_time=times,
+        sample_weight=weights,
+        base_discounted_return=jnp.repeat(base.discounted_return, k),
+        base_undiscounted_return=jnp.repeat(base.undiscounted_return, k),
+        base_steps=jnp.repeat(base.steps, k) * first,
     )

@@ -69,7 +69,8 @@ def steps_per_iteration(config: TDPOConfig, action_size: int) -> int:
     """Simulated env steps of one iteration (the env_steps increment)."""
     num, _ = devine.num_samples(config, action_size)
     searched = config.line_search_num_coefs * config.line_search_states if config.line_search else 0
-    return (2 * num + searched) * config.horizon
+    perturbed, bases = num, num // config.branches_per_base
+    return (perturbed + bases + searched) * config.horizon
 
 
 def init_train_state(config: TDPOConfig, env: Env, key: jax.Array, hparams: HParams) -> TrainState:

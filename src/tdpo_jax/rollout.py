@@ -21,10 +21,10 @@ class RolloutResult(NamedTuple):
 
     discounted_return: jax.Array  # []  η = Σ_{t<T} γ^t r_t
     undiscounted_return: jax.Array  # []  Σ_{t<T} r_t
-    branch_return: jax.Array  # []  Q = Σ_{t≥t_b} γ^{t−t_b} r_t, discounted from the branch time
+    branch_return: jax.Array  # [] or [K]  Q = Σ_{t≥t_b} γ^{t−t_b} r_t, from the branch time
     steps: jax.Array  # []  steps before `done` (reference: done_steps)
-    window_obs: jax.Array  # [L, obs]  o_t for t in the window
-    window_actions: jax.Array  # [L, act]  applied policy output (+ offset) in the window
+    window_obs: jax.Array  # [L, obs] or [K, L, obs]  o_t for t in the window
+    window_actions: jax.Array  # [L, act] or [K, L, act]  applied output (+ offset) in the window
 
 
 class _Carry(NamedTuple):
@@ -57,7 +57,9 @@ def rollout(
       reset_key: key of the initial state; the same key replays the same episode.
       horizon: T, static.
       discount: γ.
-      branch_time: t_b, start of the perturbation window and of the Q sum.
+      branch_time: t_b, start of the perturbation window and of the Q sum; or [K] branch times
+        (a base run shared by K DeVine branches): then `branch_return` is [K] and the window
+        records are [K, L, ·], and the offset applies in the window of the first.
       offset: [act] added to the action for t_b ≤ t < t_b + window; None means greedy.
       window: L, static length of the perturbation window and of the recorded window.
     Returns:
@@ -69,35 +71,38 @@ def rollout(
     offset = jnp.zeros((action_size,), dtype) if offset is None else offset
     discount = jnp.asarray(discount, dtype)
     branch_time = jnp.asarray(branch_time, jnp.int32)
+    times = jnp.atleast_1d(branch_time)  # [K]
+    num_branches = times.shape[0]
     zero = jnp.zeros((), dtype)
     carry = _Carry(
         state=state,
         alive=jnp.ones((), dtype),
         discounted_return=zero,
         undiscounted_return=zero,
-        branch_return=zero,
+        branch_return=jnp.zeros((num_branches,), dtype),
         steps=jnp.zeros((), jnp.int32),
-        window_obs=jnp.zeros((window, state.obs.shape[-1]), dtype),
-        window_actions=jnp.zeros((window, action_size), dtype),
+        window_obs=jnp.zeros((num_branches, window, state.obs.shape[-1]), dtype),
+        window_actions=jnp.zeros((num_branches, window, action_size), dtype),
     )
+    branches = jnp.arange(num_branches)
 
     def step(carry: _Carry, t: jax.Array) -> tuple[_Carry, None]:
-        since_branch = t - branch_time
+        since_branch = t - times  # [K]
         in_window = (since_branch >= 0) & (since_branch < window)
-        action = apply_policy(params, carry.state.obs) + jnp.where(in_window, offset, 0.0)
+        action = apply_policy(params, carry.state.obs) + jnp.where(in_window[0], offset, 0.0)
         next_state = env.step(carry.state, action)
         reward = carry.alive * next_state.reward
         # γ^t by a power, not a running product: over 8000 float32 steps a product drifts ~5e-4.
         branch_weight = jnp.where(since_branch >= 0, discount ** since_branch.astype(dtype), 0.0)
         slot = jnp.clip(since_branch, 0, max(window - 1, 0))
-        record = jnp.where(in_window, 1.0, 0.0).astype(dtype)
+        record = jnp.where(in_window, 1.0, 0.0).astype(dtype)[:, None]
         window_obs, window_actions = carry.window_obs, carry.window_actions
         if window:
-            window_obs = window_obs.at[slot].set(
-                record * carry.state.obs + (1 - record) * window_obs[slot]
+            window_obs = window_obs.at[branches, slot].set(
+                record * carry.state.obs + (1 - record) * window_obs[branches, slot]
             )
-            window_actions = window_actions.at[slot].set(
-                record * action + (1 - record) * window_actions[slot]
+            window_actions = window_actions.at[branches, slot].set(
+                record * action + (1 - record) * window_actions[branches, slot]
             )
         new = _Carry(
             state=next_state,
@@ -112,13 +117,16 @@ def rollout(
         return new, None
 
     carry, _ = jax.lax.scan(step, carry, jnp.arange(horizon, dtype=jnp.int32))
+    per_branch = (carry.branch_return, carry.window_obs, carry.window_actions)
+    if branch_time.ndim == 0:  # one branch: no K axis
+        per_branch = tuple(x[0] for x in per_branch)
     return RolloutResult(
         discounted_return=carry.discounted_return,
         undiscounted_return=carry.undiscounted_return,
-        branch_return=carry.branch_return,
+        branch_return=per_branch[0],
         steps=carry.steps,
-        window_obs=carry.window_obs,
-        window_actions=carry.window_actions,
+        window_obs=per_branch[1],
+        window_actions=per_branch[2],
     )
 
 
