@@ -7,7 +7,8 @@ env ceiling, TDPO over Brax PPO, S seeds over one) compare like with like (PERFO
   throughput = lanes·steps/time, latency = time per batched step;
 * TDPO: one iteration split into DeVine sampling, surrogate + CG, line search and explorer update
   (each phase jitted on its own), the whole iteration as the training chunk runs it, its compile
-  time, the training env_steps/s and its ratio to the raw ceiling at the sampling lane count 2N;
+  time, the training env_steps/s and its ratio to the raw ceiling at the sampling lane count
+  (N + N/K: 2N for the reference's one base per pair);
 * S seeds vmapped as one sweep: env_steps/s against one seed;
 * Brax PPO (`brax.training.agents.ppo`) env steps/s on the same env;
 * peak device memory where the backend reports it.
@@ -274,9 +275,11 @@ def run_bench(
     }
     for name in settings.envs:
         solvers = solver_settings(name, settings.solvers)
-        # TDPO runs with the env's own settings (the last label: 'ours' or 'n/a'); the raw
-        # ceiling is measured for every setting, at the asked lane counts and at TDPO's 2N.
-        label, overrides = list(solvers.items())[-1]
+        # TDPO runs with the env's own solver settings ('ours', or 'n/a' for non-MJX envs; the first
+        # asked for otherwise); the raw ceiling is measured for every setting, at the asked lane
+        # counts and at TDPO's sampling lane count.
+        label = "ours" if "ours" in solvers else next(iter(solvers))
+        overrides = solvers[label]
         phases = tdpo_phases(name, overrides, tdpo, settings.repeats)
         log(f"tdpo {name} [{label}]: iteration {phases['iteration_s']:.3g} s")
         for solver, solver_overrides in solvers.items():
