@@ -26,15 +26,17 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-from jax.flatten_util import ravel_pytree
 
-from tdpo_jax import devine, envs, explorer, metric
-from tdpo_jax.cg import conjugate_gradient
+from tdpo_jax import devine, envs, explorer
 from tdpo_jax.config import for_env
-from tdpo_jax.iteration import init_train_state, make_iteration, steps_per_iteration
+from tdpo_jax.iteration import (
+    init_train_state,
+    make_iteration,
+    solve_direction,
+    steps_per_iteration,
+)
 from tdpo_jax.line_search import line_search
 from tdpo_jax.policy import apply_policy
-from tdpo_jax.surrogate import surrogate_gradient
 from tdpo_jax.trust_region import max_step_scale
 
 # MuJoCo's own solver budget (what MJX runs unless told otherwise) vs the env config's defaults.
@@ -112,17 +114,10 @@ def tdpo_phases(env_name: str, overrides: dict, settings: dict, repeats: int) ->
     t_sample = timed(sample, state.params, state.explorer.log_std, key, repeats=repeats)
     batch = sample(state.params, state.explorer.log_std, key)
 
-    def solve(params, batch):
-        flat_grad, _ = ravel_pytree(surrogate_gradient(params, batch))
-        operator = metric.tdpo_operator(params, batch.obs, hparams, config.use_sensitivity)
-        return conjugate_gradient(
-            operator, flat_grad, config.cg_max_iterations, hparams.cg_residual_tol
-        )
-
-    with jax.default_matmul_precision("highest"):
-        solve = jax.jit(solve)
+    with jax.default_matmul_precision("highest"):  # as make_iteration runs it
+        solve = jax.jit(lambda p, b: solve_direction(p, b, config, hparams))
         t_solve = timed(solve, state.params, batch, repeats=repeats)
-        direction, info = solve(state.params, batch)
+        _, direction, info = solve(state.params, batch)
     alpha = max_step_scale(info.xAx, hparams)
     search = jax.jit(lambda p, d, a, k: line_search(env, p, d, a, k, config, hparams))
     t_search = timed(search, state.params, direction, alpha, key, repeats=repeats)
@@ -139,7 +134,7 @@ def tdpo_phases(env_name: str, overrides: dict, settings: dict, repeats: int) ->
         "num_pairs": num,
         "horizon": config.horizon,
         "line_search_rollouts": config.line_search_num_coefs * config.line_search_states,
-        "sampling_lanes": num + num // config.branches_per_base,
+        "sampling_lanes": devine.num_rollouts(config, env.action_size),
         "env_steps_per_iteration": per_iteration,
         "sampling_s": t_sample[1],
         "surrogate_cg_s": t_solve[1],

@@ -35,6 +35,12 @@ class DeVineBatch(NamedTuple):
     # after its first pair, so the sum counts each base trajectory once
 
 
+def num_rollouts(config: TDPOConfig, action_size: int) -> int:
+    """Rollouts of one DeVine batch: N perturbed + N/K base (2N for the reference's K = 1)."""
+    num, _ = num_samples(config, action_size)
+    return num + num // config.branches_per_base
+
+
 def num_samples(config: TDPOConfig, action_size: int) -> tuple[int, int]:
     """(N, L) actually used: coverage mode has N = T·dim A pairs and L = 1."""
     if config.perturbation == "coverage":
@@ -59,7 +65,7 @@ def sample(
     config: TDPOConfig,
     hparams: HParams,
 ) -> DeVineBatch:
-    """Runs the iteration's N (base, perturbed) pairs as one vmapped batch of 2N rollouts.
+    """Runs the iteration's N (base, perturbed) pairs as one vmapped batch of N + N/K rollouts.
 
     Args:
       env: any Brax env.
@@ -79,13 +85,13 @@ def sample(
         times = jnp.repeat(jnp.arange(config.horizon, dtype=jnp.int32), action_size)
         dims = jnp.tile(jnp.arange(action_size), config.horizon)
         offsets = jax.nn.one_hot(dims, action_size, dtype=std.dtype) * std
-        reset_keys = jnp.broadcast_to(key_reset, (num, *key_reset.shape))
+        base_keys = jnp.broadcast_to(key_reset, (num, *key_reset.shape))
         weights = num * hparams.discount ** times.astype(std.dtype)
     else:
         # reference: one N(0, I) draw per pair scaled by σ, on all action dims at once, held L steps
         times = branch_times(key_time, num, hparams.discount, config.horizon, window)
         offsets = jax.random.normal(key_noise, (num, action_size), std.dtype) * std
-        reset_keys = jax.random.split(key_reset, num)
+        base_keys = jax.random.split(key_reset, num // config.branches_per_base)
         weights = jnp.ones((num,), std.dtype)
 
     def run(reset_key, branch_time, offset):
@@ -100,41 +106,19 @@ def sample(
             window=window,
         )
 
-    if config.branches_per_base > 1:
-        return _shared_base_batch(run, key_reset, times, offsets, weights, config)
-    # Base and perturbed runs in one batch of 2N lanes: a base run is a perturbed run with ε = 0.
-    results = jax.vmap(run)(
-        jnp.concatenate([reset_keys, reset_keys]),
-        jnp.concatenate([times, times]),
-        jnp.concatenate([jnp.zeros_like(offsets), offsets]),
-    )
-    base = jax.tree.map(lambda x: x[:num], results)
-    pert = jax.tree.map(lambda x: x[num:], results)
-    return DeVineBatch(
-        obs=base.window_obs,
-        base_actions=base.window_actions,
-        perturbed_actions=pert.window_actions,
-        advantage=pert.branch_return - base.branch_return,
-        offset=offsets,
-        branch_time=times,
-        sample_weight=weights,
-        base_discounted_return=base.discounted_return,
-        base_undiscounted_return=base.undiscounted_return,
-        base_steps=base.steps,
-    )
+    return _paired_batch(run, base_keys, times, offsets, weights, config.branches_per_base)
 
 
-def _shared_base_batch(run, key_reset, times, offsets, weights, config) -> DeVineBatch:
+def _paired_batch(run, base_keys, times, offsets, weights, k: int) -> DeVineBatch:
     """N pairs from N/K base rollouts with K branch times each, all N + N/K lanes in one vmap.
 
     Pair i = (b, k) uses base b = i // K: its perturbed run replays base b's initial state with
-    the offset at t_i, and its advantage is that run's Q(t_i) minus base b's Q at the same t_i.
-    Every lane carries K branch times so that bases and branches share one scan (one sequential
-    T-step loop, not two); a perturbed lane repeats its own t_i K times.
+    the offset at t_i, and its advantage is that run's Q(t_i) minus base b's Q at the same t_i
+    (K = 1: the reference's one base per pair, 2N lanes; a base run is a perturbed run with
+    ε = 0). Every lane carries K branch times so that bases and branches share one scan (one
+    sequential T-step loop, not two); a perturbed lane repeats its own t_i K times.
     """
-    num, k = times.shape[0], config.branches_per_base
-    num_base = num // k
-    base_keys = jax.random.split(key_reset, num_base)
+    num, num_base = times.shape[0], base_keys.shape[0]
     lanes = jax.vmap(run)(
         jnp.concatenate([base_keys, jnp.repeat(base_keys, k, axis=0)]),
         jnp.concatenate([times.reshape(num_base, k), jnp.repeat(times[:, None], k, axis=1)]),

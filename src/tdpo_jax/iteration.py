@@ -16,7 +16,7 @@ from brax.envs.base import Env
 from jax.flatten_util import ravel_pytree
 
 from tdpo_jax import counter, devine, explorer, metric
-from tdpo_jax.cg import conjugate_gradient
+from tdpo_jax.cg import CGInfo, conjugate_gradient
 from tdpo_jax.config import HParams, TDPOConfig
 from tdpo_jax.counter import Counter64
 from tdpo_jax.explorer import ExplorerState
@@ -67,10 +67,8 @@ def normalizer(discount: jax.Array, horizon: int) -> jax.Array:
 
 def steps_per_iteration(config: TDPOConfig, action_size: int) -> int:
     """Simulated env steps of one iteration (the env_steps increment)."""
-    num, _ = devine.num_samples(config, action_size)
     searched = config.line_search_num_coefs * config.line_search_states if config.line_search else 0
-    perturbed, bases = num, num // config.branches_per_base
-    return (perturbed + bases + searched) * config.horizon
+    return (devine.num_rollouts(config, action_size) + searched) * config.horizon
 
 
 def init_train_state(config: TDPOConfig, env: Env, key: jax.Array, hparams: HParams) -> TrainState:
@@ -91,6 +89,22 @@ def init_train_state(config: TDPOConfig, env: Env, key: jax.Array, hparams: HPar
     )
 
 
+def solve_direction(
+    params: Params, batch: devine.DeVineBatch, config: TDPOConfig, hparams: HParams
+) -> tuple[jax.Array, jax.Array, CGInfo]:
+    """Surrogate gradient g and the CG solution x of A x = g, A = H₂ + λI (+ (C₁/C₂)H₁).
+
+    Returns:
+      (g [P], x [P], CGInfo), flat in `ravel_pytree(params)` order.
+    """
+    flat_grad, _ = ravel_pytree(surrogate_gradient(params, batch))
+    operator = metric.tdpo_operator(params, batch.obs, hparams, config.use_sensitivity)
+    direction, info = conjugate_gradient(
+        operator, flat_grad, config.cg_max_iterations, hparams.cg_residual_tol
+    )
+    return flat_grad, direction, info
+
+
 def make_iteration(
     config: TDPOConfig, env: Env
 ) -> Callable[[TrainState, HParams], tuple[TrainState, IterationMetrics]]:
@@ -106,11 +120,7 @@ def make_iteration(
         key, key_sample, key_search = jax.random.split(state.key, 3)
         log_std = state.explorer.log_std
         batch = devine.sample(env, state.params, log_std, key_sample, config, hparams)
-        flat_grad, _ = ravel_pytree(surrogate_gradient(state.params, batch))
-        operator = metric.tdpo_operator(state.params, batch.obs, hparams, config.use_sensitivity)
-        direction, cg_info = conjugate_gradient(
-            operator, flat_grad, config.cg_max_iterations, hparams.cg_residual_tol
-        )
+        flat_grad, direction, cg_info = solve_direction(state.params, batch, config, hparams)
         alpha = max_step_scale(cg_info.xAx, hparams)
         scale_norm = normalizer(hparams.discount, config.horizon)
         if config.line_search:
