@@ -23,6 +23,7 @@ import tyro
 from tdpo_jax import envs
 from tdpo_jax.config import for_env
 from tdpo_jax.envs.pendulum_nlr import NLRPendulum, nlr_reward_terms
+from tdpo_jax.iteration import normalizer
 from tdpo_jax.rollout import record_trajectory
 from tdpo_jax.run import run_training
 
@@ -57,8 +58,7 @@ def evaluate(env: NLRPendulum, params, episodes: int) -> dict:
     per_episode = {name: np.asarray(v) for name, v in terms._asdict().items()}
     discount = env.tdpo_defaults["discount"]
     weights = discount ** jnp.arange(horizon)
-    norm = (1 - discount) / (1 - discount**horizon)
-    payoff = np.asarray(norm * jnp.sum(states.reward * weights, axis=1))
+    payoff = np.asarray(normalizer(discount, horizon) * jnp.sum(states.reward * weights, axis=1))
     f_des = 1.0 / cfg.T_des
     return {
         "episodes": episodes,
