@@ -1,0 +1,125 @@
+"""Where the leg's per-batched-step latency goes: MJX physics alone vs the whole env step (issue 4).
+
+The TDPO iteration on the 4 kHz leg is latency bound (PERFORMANCE.md): two sequential phases of
+T = 8000 batched steps at a few hundred lanes, where the GPU is far from full and the time per
+step is kernel launches and host round trips, not arithmetic. This probe times, at each lane
+count and MJX solver budget, a jitted `lax.scan` of
+  * `physics`: `mjx.step` alone on the leg's model (fixed ctrl), and
+  * `env`: the whole `leg` env step under the greedy policy (what TDPO's rollouts run),
+from landed states (`--settle-steps` untimed steps first, in whole scans of `--steps`), so the
+contact solver is exercised. (The env scan compiles during the settle steps: its compile_s is ~0.)
+Run it once per XLA_FLAGS setting (e.g. with `--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL`,
+which lets XLA capture the scan and solver loops as CUDA graphs); the flags are recorded in the JSON.
+
+Usage:
+  python experiments/latency_probe.py --lanes 216 504 4096 --solvers 8/4 6/3 --json probe.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+from mujoco import mjx
+
+from tdpo_jax import envs
+from tdpo_jax.config import for_env
+from tdpo_jax.iteration import init_train_state
+from tdpo_jax.policy import apply_policy
+
+
+def median_time(fn, *args, repeats: int) -> tuple[float, float]:
+    """(first call incl. compile s, median of `repeats` further calls s)."""
+    start = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    first = time.perf_counter() - start
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - start)
+    return first, statistics.median(times)
+
+
+def probe(env_name: str, solver: tuple[int, int], lanes: int, steps: int, settle: int,
+          repeats: int, unroll: int) -> list[dict]:  # fmt: skip
+    """Per-step latency of `physics` and `env` scans for one budget and lane count."""
+    iterations, ls_iterations = solver
+    env = envs.make(env_name, solver_iterations=iterations, solver_ls_iterations=ls_iterations)
+    config, hparams = for_env(env)
+    params = init_train_state(config, env, jax.random.PRNGKey(0), hparams).params
+
+    def env_scan(states, length):
+        def step(state, _):
+            action = jax.vmap(lambda o: apply_policy(params, o))(state.obs)
+            state = jax.vmap(env.step)(state, action)
+            return state, state.reward
+
+        return jax.lax.scan(step, states, None, length=length, unroll=unroll)
+
+    def physics_scan(data, length):
+        step = jax.vmap(lambda d: mjx.step(env.sys, d))
+        return jax.lax.scan(lambda d, _: (step(d), d.qpos[:, 0]), data, None, length=length,
+                            unroll=unroll)  # fmt: skip
+
+    # The settle steps reuse the timed env scan (chunks of `steps`): one compile fewer.
+    timed_env = jax.jit(lambda s: env_scan(s, steps))
+    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(1), lanes))
+    for _ in range(-(-settle // steps)):
+        states, _ = timed_env(states)
+    rows = []
+    for kind, fn, start in (
+        ("physics", jax.jit(lambda d: physics_scan(d, steps)[1]), states.pipeline_state.data),
+        ("env", lambda s: timed_env(s)[1], states),
+    ):
+        compile_s, run_s = median_time(fn, start, repeats=repeats)
+        rows.append({
+            "env": env_name, "kind": kind, "solver": f"{iterations}/{ls_iterations}",
+            "lanes": lanes, "steps": steps, "unroll": unroll, "compile_s": compile_s,
+            "step_latency_us": 1e6 * run_s / steps, "env_steps_per_s": lanes * steps / run_s,
+        })  # fmt: skip
+        print(f"{kind:<8} {rows[-1]['solver']:>5} {lanes:>6} lanes unroll {unroll}: "
+              f"{rows[-1]['step_latency_us']:8.1f} µs/step  (compile {compile_s:.1f} s)",
+              flush=True)  # fmt: skip
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="leg")
+    parser.add_argument("--lanes", type=int, nargs="+", default=[504])
+    parser.add_argument("--solvers", nargs="+", default=["8/4"], help="iterations/ls_iterations")
+    parser.add_argument("--steps", type=int, default=400)
+    parser.add_argument("--settle-steps", type=int, default=1600)
+    parser.add_argument("--unroll", type=int, nargs="+", default=[1])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    solvers = []
+    for text in args.solvers:
+        try:
+            iterations, ls_iterations = (int(x) for x in text.split("/"))
+        except ValueError:
+            parser.error(f"--solvers takes iterations/ls_iterations like 8/4, got {text!r}")
+        solvers.append((iterations, ls_iterations))
+    device = jax.devices()[0]
+    result = {"device": f"{device.platform}:{device.device_kind}", "jax": jax.__version__,
+              "xla_flags": os.environ.get("XLA_FLAGS", ""), "rows": []}  # fmt: skip
+    print(f"{result['device']} jax {result['jax']} XLA_FLAGS={result['xla_flags']!r}", flush=True)
+    for solver in solvers:
+        for lanes in args.lanes:
+            for unroll in args.unroll:
+                result["rows"] += probe(args.env, solver, lanes, args.steps, args.settle_steps,
+                                        args.repeats, unroll)  # fmt: skip
+                if args.json:
+                    args.json.write_text(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
