@@ -201,7 +201,7 @@ class Leg(Env):
         if cfg.use_motor_model:
             motor = integrate_motor(s.motor, target, cfg.inner_dt, *self._roots)
         stepped = physics.physics_step(
-            self.sys, s.data.replace(ctrl=applied), cfg.physics_per_inner
+            self.sys, s.data.replace(ctrl=applied), cfg.physics_per_inner, cfg.solver_loop
         )
         stable = s.stable & physics.is_finite(stepped)
         data = physics.freeze_unstable(stable, stepped, s.data)

@@ -16,6 +16,8 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from tdpo_jax.envs.leg_solver import fixed_iteration_step
+
 # A drop with a bent knee from 0.45 m (the foot lands after ≈0.2 s = 800 steps), then contact.
 DROP_QPOS = (0.45, -1.2, -1.6)
 
@@ -57,9 +59,15 @@ def c_engine_trajectory(
 
 
 def mjx_trajectory(
-    model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, ctrls: np.ndarray
+    model: mujoco.MjModel,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    ctrls: np.ndarray,
+    solver_loop: str = "while",
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The same as `c_engine_trajectory` with mjx.step (impl "jax"), in JAX's default float."""
+    """The same as `c_engine_trajectory` with mjx.step (impl "jax"), in JAX's default float;
+    `solver_loop` "fixed" uses `leg_solver.fixed_iteration_step` (LegConfig.solver_loop)."""
+    mjx_step = mjx.step if solver_loop == "while" else fixed_iteration_step
     sys = mjx.put_model(model, impl="jax")
     data = mjx.make_data(sys)
     data = mjx.forward(sys, data.replace(qpos=jnp.asarray(qpos), qvel=jnp.asarray(qvel)))
@@ -67,7 +75,7 @@ def mjx_trajectory(
     @jax.jit
     def run(data: mjx.Data, ctrls: jax.Array) -> tuple[jax.Array, jax.Array]:
         def step(d: mjx.Data, ctrl: jax.Array) -> tuple[mjx.Data, tuple]:
-            d = mjx.step(sys, d.replace(ctrl=ctrl))
+            d = mjx_step(sys, d.replace(ctrl=ctrl))
             return d, (d.qpos, d.qvel)
 
         return jax.lax.scan(step, data, ctrls)[1]
@@ -87,7 +95,9 @@ def c_engine_reference(model: mujoco.MjModel) -> mujoco.MjModel:
     return reference
 
 
-def max_deviation(model: mujoco.MjModel, steps: int, seed: int = 0) -> dict[str, float]:
+def max_deviation(
+    model: mujoco.MjModel, steps: int, seed: int = 0, solver_loop: str = "while"
+) -> dict[str, float]:
     """Max |Δqpos|, |Δqvel| of MJX on `model` against the C engine over the drop trajectory.
 
     The C engine always runs MuJoCo's default, converged solver budget (100 iterations, 50
@@ -97,7 +107,7 @@ def max_deviation(model: mujoco.MjModel, steps: int, seed: int = 0) -> dict[str,
     qpos, qvel = np.array(DROP_QPOS), np.zeros(3)
     ctrls = drop_torques(steps, model.opt.timestep, seed)
     c_qpos, c_qvel, ncon = c_engine_trajectory(c_engine_reference(model), qpos, qvel, ctrls)
-    j_qpos, j_qvel = mjx_trajectory(model, qpos, qvel, ctrls)
+    j_qpos, j_qvel = mjx_trajectory(model, qpos, qvel, ctrls, solver_loop)
     return {
         "max_abs_qpos": float(np.max(np.abs(j_qpos - c_qpos))),
         "max_abs_qvel": float(np.max(np.abs(j_qvel - c_qvel))),

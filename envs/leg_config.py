@@ -57,6 +57,9 @@ class LegConfig:
     solver_iterations: int = 8  # mj opt.iterations (MuJoCo default 100)
     solver_ls_iterations: int = 4  # mj opt.ls_iterations (MuJoCo default 50)
     solver_tolerance: float = 1e-8  # mj opt.tolerance (MuJoCo default 1e-8)
+    # "while": mjx.step's early-exit solver loop; "fixed": always the whole budget, with no
+    # data-dependent loop (envs/leg_solver.py says why that is faster on a GPU)
+    solver_loop: str = "while"
 
     def __post_init__(self):
         if self.reward not in ("dense", "simplified"):
@@ -66,6 +69,8 @@ class LegConfig:
                 f"ground_contact must be one of {sorted(CONTACT_PARAMS)}, "
                 f"got {self.ground_contact!r}"
             )
+        if self.solver_loop not in ("while", "fixed"):
+            raise ValueError(f"solver_loop must be 'while' or 'fixed', got {self.solver_loop!r}")
         if self.inner_rate % self.outer_rate:
             raise ValueError("inner_rate must be an integer multiple of outer_rate")
 

@@ -17,6 +17,7 @@ from mujoco import mjx
 from mujoco.mjx._src import support  # contact_force: not re-exported by mujoco.mjx
 
 from tdpo_jax.envs.leg_config import CONTACT_PARAMS, LegConfig
+from tdpo_jax.envs.leg_solver import fixed_iteration_step
 
 XML_FILE = "leg.xml"
 
@@ -67,12 +68,16 @@ def leg_ids(model: mujoco.MjModel, sys: mjx.Model) -> LegIds:
     )
 
 
-def physics_step(sys: mjx.Model, data: mjx.Data, substeps: int) -> mjx.Data:
+def physics_step(
+    sys: mjx.Model, data: mjx.Data, substeps: int, solver_loop: str = "while"
+) -> mjx.Data:
     """`substeps` MJX steps with the same ctrl. The result's kinematics (site_xpos, contacts)
-    are those of the last step's starting state, as after the reference's mj_step1."""
+    are those of the last step's starting state, as after the reference's mj_step1.
+    `solver_loop` "fixed" runs every step with the whole solver budget (leg_solver.py)."""
+    step = mjx.step if solver_loop == "while" else fixed_iteration_step
     if substeps == 1:
-        return mjx.step(sys, data)
-    data, _ = jax.lax.scan(lambda d, _: (mjx.step(sys, d), None), data, None, length=substeps)
+        return step(sys, data)
+    data, _ = jax.lax.scan(lambda d, _: (step(sys, d), None), data, None, length=substeps)
     return data
 
 

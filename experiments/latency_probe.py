@@ -8,8 +8,8 @@ count and MJX solver budget, a jitted `lax.scan` of
   * `env`: the whole `leg` env step under the greedy policy (what TDPO's rollouts run),
 from landed states (`--settle-steps` untimed steps first, in whole scans of `--steps`), so the
 contact solver is exercised. (The env scan compiles during the settle steps: its compile_s is ~0.)
-Run it once per XLA_FLAGS setting (e.g. with `--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL`,
-which lets XLA capture the scan and solver loops as CUDA graphs); the flags are recorded in the JSON.
+Run it once per XLA_FLAGS setting (e.g. `--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL`,
+which lets XLA capture the scan and solver loops as CUDA graphs); the JSON records the flags.
 
 Usage:
   python experiments/latency_probe.py --lanes 216 504 4096 --solvers 8/4 6/3 --json probe.json
@@ -25,11 +25,10 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
-from mujoco import mjx
 
 from tdpo_jax import envs
 from tdpo_jax.config import for_env
+from tdpo_jax.envs.leg_physics import physics_step
 from tdpo_jax.iteration import init_train_state
 from tdpo_jax.policy import apply_policy
 
@@ -47,11 +46,12 @@ def median_time(fn, *args, repeats: int) -> tuple[float, float]:
     return first, statistics.median(times)
 
 
-def probe(env_name: str, solver: tuple[int, int], lanes: int, steps: int, settle: int,
-          repeats: int, unroll: int) -> list[dict]:  # fmt: skip
+def probe(env_name: str, solver: tuple[int, int], loop: str, lanes: int, steps: int,
+          settle: int, repeats: int, unroll: int) -> list[dict]:  # fmt: skip
     """Per-step latency of `physics` and `env` scans for one budget and lane count."""
     iterations, ls_iterations = solver
-    env = envs.make(env_name, solver_iterations=iterations, solver_ls_iterations=ls_iterations)
+    env = envs.make(env_name, solver_iterations=iterations, solver_ls_iterations=ls_iterations,
+                    solver_loop=loop)  # fmt: skip
     config, hparams = for_env(env)
     params = init_train_state(config, env, jax.random.PRNGKey(0), hparams).params
 
@@ -64,7 +64,7 @@ def probe(env_name: str, solver: tuple[int, int], lanes: int, steps: int, settle
         return jax.lax.scan(step, states, None, length=length, unroll=unroll)
 
     def physics_scan(data, length):
-        step = jax.vmap(lambda d: mjx.step(env.sys, d))
+        step = jax.vmap(lambda d: physics_step(env.sys, d, 1, loop))
         return jax.lax.scan(lambda d, _: (step(d), d.qpos[:, 0]), data, None, length=length,
                             unroll=unroll)  # fmt: skip
 
@@ -80,11 +80,11 @@ def probe(env_name: str, solver: tuple[int, int], lanes: int, steps: int, settle
     ):
         compile_s, run_s = median_time(fn, start, repeats=repeats)
         rows.append({
-            "env": env_name, "kind": kind, "solver": f"{iterations}/{ls_iterations}",
+            "env": env_name, "kind": kind, "solver": f"{iterations}/{ls_iterations}", "loop": loop,
             "lanes": lanes, "steps": steps, "unroll": unroll, "compile_s": compile_s,
             "step_latency_us": 1e6 * run_s / steps, "env_steps_per_s": lanes * steps / run_s,
         })  # fmt: skip
-        print(f"{kind:<8} {rows[-1]['solver']:>5} {lanes:>6} lanes unroll {unroll}: "
+        print(f"{kind:<8} {rows[-1]['solver']:>5} {loop:>5} {lanes:>6} lanes unroll {unroll}: "
               f"{rows[-1]['step_latency_us']:8.1f} µs/step  (compile {compile_s:.1f} s)",
               flush=True)  # fmt: skip
     return rows
@@ -95,6 +95,13 @@ def main() -> None:
     parser.add_argument("--env", default="leg")
     parser.add_argument("--lanes", type=int, nargs="+", default=[504])
     parser.add_argument("--solvers", nargs="+", default=["8/4"], help="iterations/ls_iterations")
+    parser.add_argument(
+        "--loops",
+        nargs="+",
+        default=["while"],
+        choices=["while", "fixed"],
+        help="LegConfig.solver_loop values",
+    )
     parser.add_argument("--steps", type=int, default=400)
     parser.add_argument("--settle-steps", type=int, default=1600)
     parser.add_argument("--unroll", type=int, nargs="+", default=[1])
@@ -113,12 +120,13 @@ def main() -> None:
               "xla_flags": os.environ.get("XLA_FLAGS", ""), "rows": []}  # fmt: skip
     print(f"{result['device']} jax {result['jax']} XLA_FLAGS={result['xla_flags']!r}", flush=True)
     for solver in solvers:
-        for lanes in args.lanes:
-            for unroll in args.unroll:
-                result["rows"] += probe(args.env, solver, lanes, args.steps, args.settle_steps,
-                                        args.repeats, unroll)  # fmt: skip
-                if args.json:
-                    args.json.write_text(json.dumps(result, indent=2))
+        for loop in args.loops:
+            for lanes in args.lanes:
+                for unroll in args.unroll:
+                    result["rows"] += probe(args.env, solver, loop, lanes, args.steps,
+                                            args.settle_steps, args.repeats, unroll)  # fmt: skip
+                    if args.json:
+                        args.json.write_text(json.dumps(result, indent=2))
 
 
 if __name__ == "__main__":

@@ -18,10 +18,10 @@ STEPS = 4000
 QPOS_TOL, QVEL_TOL = 1e-6, 1e-4
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_mjx_matches_the_c_engine_through_the_ground_impact(x64, seed):
+@pytest.mark.parametrize(("seed", "solver_loop"), [(0, "while"), (1, "while"), (0, "fixed")])
+def test_mjx_matches_the_c_engine_through_the_ground_impact(x64, seed, solver_loop):
     env = envs.make("leg")
-    dev = max_deviation(env.mj_model, STEPS, seed)
+    dev = max_deviation(env.mj_model, STEPS, seed, solver_loop)
     assert 500 < dev["first_contact_step"] < 2000  # a fall, then the impact
     assert dev["contact_steps"] > 1000  # and a long stretch in contact
     assert dev["max_abs_qpos"] < QPOS_TOL, dev
@@ -32,4 +32,11 @@ def test_a_starved_solver_is_caught_by_the_tolerance(x64):
     # 2 Newton iterations do not converge in contact: the comparison above can fail
     env = envs.make("leg", solver_iterations=2, solver_ls_iterations=2)
     dev = max_deviation(env.mj_model, STEPS, seed=0)
+    assert dev["max_abs_qpos"] > 100 * QPOS_TOL
+
+
+def test_a_starved_fixed_loop_is_caught_too(x64):
+    # the fixed-iteration loop really runs the budget it is given, not MJX's
+    env = envs.make("leg", solver_iterations=2, solver_ls_iterations=2)
+    dev = max_deviation(env.mj_model, STEPS, seed=0, solver_loop="fixed")
     assert dev["max_abs_qpos"] > 100 * QPOS_TOL
