@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from tdpo_jax.bench import BenchSettings, format_tables, run_bench
+from tdpo_jax.bench import BenchSettings, format_tables, run_bench, solver_settings
 
 
 @pytest.fixture(scope="module")
@@ -39,6 +39,8 @@ def test_bench_measures_every_section(result):
         tdpo["train_env_steps_per_s"] / ceiling["env_steps_per_s"]
     )
     assert [r["seeds"] for r in result["sweep"]] == [1, 2]
+    for r in result["sweep"]:  # the paper's 500M env steps at the measured rate, compile included
+        assert r["minutes_for_paper_budget"] * 60 > 5e8 / r["train_env_steps_per_s"]
     assert result["ppo"][0]["env_steps_per_s"] > 0
     assert "Brax PPO" in format_tables(result)
     json.dumps(result)  # JSON-ready
@@ -51,3 +53,22 @@ def test_bench_cli_rejects_bad_input():
     )  # fmt: skip
     assert run.returncode == 2
     assert "unknown env(s) ['nope']" in run.stderr and "'lanes': 0" in run.stderr
+
+
+def test_solver_settings_keep_mujocos_loop_for_default():
+    # an override like solver_loop=fixed applies to 'ours'; 'default' stays MuJoCo's own solver
+    settings = solver_settings("leg", ("default", "ours"), {"solver_loop": "fixed"})
+    assert settings["ours"] == {"solver_loop": "fixed"}
+    assert settings["default"]["solver_loop"] == "while"
+    assert settings["default"]["solver_iterations"] == 100
+    assert solver_settings("pendulum_nlr_v1", ("default", "ours")) == {"n/a": {}}
+
+
+def test_bench_cli_rejects_a_bad_env_option():
+    run = subprocess.run(
+        [sys.executable, "-m", "tdpo_jax.bench", "--envs", "leg", "--env-option",
+         "solver_loop=fast"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert run.returncode == 2
+    assert "solver_loop must be 'while' or 'fixed', got 'fast'" in run.stderr

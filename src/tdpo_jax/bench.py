@@ -39,8 +39,15 @@ from tdpo_jax.line_search import line_search
 from tdpo_jax.policy import apply_policy
 from tdpo_jax.trust_region import max_step_scale
 
-# MuJoCo's own solver budget (what MJX runs unless told otherwise) vs the env config's defaults.
-DEFAULT_SOLVER = {"solver_iterations": 100, "solver_ls_iterations": 50, "solver_tolerance": 1e-8}
+# MuJoCo's own solver budget and early-exit loop (what `mjx.step` runs unless told otherwise).
+DEFAULT_SOLVER = {
+    "solver_iterations": 100,
+    "solver_ls_iterations": 50,
+    "solver_tolerance": 1e-8,
+    "solver_loop": "while",
+}
+# The paper's benchmark budget (C.2: 16 hours on a CPU cluster ≈ 500M samples).
+PAPER_BUDGET_ENV_STEPS = 500e6
 
 
 def timed(fn: Callable[..., Any], *args: Any, repeats: int) -> tuple[float, float]:
@@ -56,13 +63,18 @@ def timed(fn: Callable[..., Any], *args: Any, repeats: int) -> tuple[float, floa
     return first, statistics.median(times)
 
 
-def solver_settings(env_name: str, which: tuple[str, ...]) -> dict[str, dict[str, Any]]:
-    """{label: env overrides}: 'default' is MuJoCo's solver budget, 'ours' the env config's own.
-    Envs without an MJX solver budget get the single setting 'n/a'."""
-    config = getattr(envs.make(env_name), "config", None)
+def solver_settings(
+    env_name: str, which: tuple[str, ...], overrides: dict[str, Any] | None = None
+) -> dict[str, dict[str, Any]]:
+    """{label: env overrides}: 'default' is MuJoCo's solver budget, 'ours' the env config's own;
+    both on top of `overrides` (the solver fields of 'default' win). Envs without an MJX solver
+    budget get the single setting 'n/a'."""
+    overrides = overrides or {}
+    config = getattr(envs.make(env_name, **overrides), "config", None)
     if not hasattr(config, "solver_iterations"):
-        return {"n/a": {}}
-    return {label: (DEFAULT_SOLVER if label == "default" else {}) for label in which}
+        return {"n/a": overrides}
+    default = {**overrides, **{k: v for k, v in DEFAULT_SOLVER.items() if hasattr(config, k)}}
+    return {label: (default if label == "default" else overrides) for label in which}
 
 
 def raw_env(
@@ -196,6 +208,12 @@ def brax_ppo(env_name: str, overrides: dict, lanes: int, episode_length: int) ->
     return {"env": env_name, "lanes": lanes, "env_steps_per_s": statistics.median(sps)}
 
 
+def minutes_for_budget(compile_s: float, env_steps_per_s: float) -> float:
+    """Wall minutes for the paper's 500M env steps at a measured rate, one compile included
+    (an extrapolation from the timed iterations, not a 500M-step run)."""
+    return (compile_s + PAPER_BUDGET_ENV_STEPS / env_steps_per_s) / 60
+
+
 def peak_memory_bytes() -> int | None:
     """Peak device memory of this process, where the backend reports it (GPU; not CPU)."""
     stats = jax.devices()[0].memory_stats() or {}
@@ -231,6 +249,9 @@ class BenchSettings:
     """Also measure Brax PPO's training env steps/s on each env."""
     ppo_lanes: int = 1024
     """Parallel envs of the Brax PPO measurement."""
+    env_option: tuple[str, ...] = ()
+    """Config overrides for every env as KEY=VALUE (e.g. --env-option solver_loop=fixed); the
+    'default' solver setting still runs MuJoCo's own solver fields."""
     json: Path | None = None
     """Write the full result here as JSON."""
     x64: bool = False
@@ -256,6 +277,9 @@ def run_bench(
         )
         if v is not None
     }
+    from tdpo_jax.cli import parse_env_options
+
+    env_overrides = parse_env_options(settings.env_option)
     device = jax.devices()[0]
     result: dict[str, Any] = {
         "device": f"{device.platform}:{device.device_kind}",
@@ -269,7 +293,7 @@ def run_bench(
         "ppo": [],
     }
     for name in settings.envs:
-        solvers = solver_settings(name, settings.solvers)
+        solvers = solver_settings(name, settings.solvers, env_overrides)
         # TDPO runs with the env's own solver settings ('ours', or 'n/a' for non-MJX envs; the first
         # asked for otherwise); the raw ceiling is measured for every setting, at the asked lane
         # counts and at TDPO's sampling lane count.
@@ -313,6 +337,10 @@ def run_bench(
             row["speedup_over_one_seed"] = (
                 row["train_env_steps_per_s"] / single["train_env_steps_per_s"]
             )
+            for r in (single, row):
+                r["minutes_for_paper_budget"] = minutes_for_budget(
+                    r["compile_s"], r["train_env_steps_per_s"]
+                )
             result["sweep"] += [{**single, "solver": label}, {**row, "solver": label}]
             log(f"sweep {name}: {settings.seeds} seeds, iteration {row['iteration_s']:.3g} s")
             save(result)
@@ -350,7 +378,8 @@ def format_tables(result: dict[str, Any]) -> str:
         for r in result["sweep"]:
             lines.append(
                 f"{r['env']:<18}{r['seeds']:>4} seeds {r['train_env_steps_per_s']:>12.4g} "
-                f"steps/s, iteration {r['iteration_s']:.4g} s"
+                f"steps/s, iteration {r['iteration_s']:.4g} s, 500M env steps in "
+                f"{r['minutes_for_paper_budget']:.3g} min (extrapolated, compile included)"
             )
     for r in result["ppo"]:
         lines.append(

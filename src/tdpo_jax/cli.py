@@ -218,6 +218,13 @@ def bench_main(argv: list[str] | None = None) -> None:
     solvers = [s for s in args.solvers if s not in ("default", "ours")]
     if solvers or not args.solvers:
         problems.append(f"--solvers takes 'default' and/or 'ours', got {list(args.solvers)}")
+    if not unknown:  # every override must be valid for every env, before anything is timed
+        try:
+            overrides = parse_env_options(args.env_option)
+            for name in args.envs:
+                envs.make(name, **overrides)
+        except ValueError as error:
+            problems.append(str(error))
     if problems:
         print("error: " + "; ".join(problems), file=sys.stderr)
         sys.exit(2)
