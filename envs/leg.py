@@ -30,6 +30,10 @@ experiments/bench_env.py (results/bench_env_gpu.json, results/bench_env_cpu.json
   (5.7× less; 3.4e6 env steps/s), 1.09 ms at 6/3, 1.11 ms at 4/4; leg_100hz (40 inner steps per
   env step) 286.5 ms vs 49.2 ms. On 2 shared CPU cores, B = 64: 1.71 ms vs 0.57 ms. The last
   10% (6/3) is not worth the margin.
+`LegConfig.solver_loop` = "fixed" runs the same Newton iterations with a static trip count
+(envs/leg_solver.py): no early exit, so no device-to-host read of the loop predicate per solver
+iteration on a GPU. It passes the same C-engine check (tests/test_leg_c_engine.py); the default
+stays MJX's own early-exit loop until a GPU run shows the fixed loop is faster.
 """
 
 from __future__ import annotations
