@@ -1,6 +1,7 @@
 """`python -m tdpo_jax.bench` end to end on CPU at toy sizes."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -72,3 +73,16 @@ def test_bench_cli_rejects_a_bad_env_option():
     )  # fmt: skip
     assert run.returncode == 2
     assert "solver_loop must be 'while' or 'fixed', got 'fast'" in run.stderr
+
+
+def test_bench_runs_only_the_sections_asked_in_their_order():
+    logged = []
+    settings = BenchSettings(
+        envs=("pendulum_nlr_v1",), lanes=(4,), raw_steps=5, num_pairs=4, horizon=10, seeds=1,
+        repeats=1, sections=("tdpo", "raw"),
+    )  # fmt: skip
+    result = run_bench(settings, log=logged.append)
+    assert [line.split()[0] for line in logged] == ["tdpo", "raw", "raw"]
+    assert result["sweep"] == [] and result["ppo"] == []
+    # raw ran after tdpo, so the ratio has no ceiling to divide by yet: NaN, not a wrong number
+    assert math.isnan(result["tdpo"][0]["ratio_to_raw"])

@@ -245,10 +245,11 @@ class BenchSettings:
     """Seeds vmapped together in the sweep measurement (compared with 1 seed; 1 skips it)."""
     repeats: int = 3
     """Timed repeats after the warm-up call; the median is reported."""
-    ppo: bool = True
-    """Also measure Brax PPO's training env steps/s on each env."""
     ppo_lanes: int = 1024
     """Parallel envs of the Brax PPO measurement."""
+    sections: tuple[str, ...] = ("raw", "tdpo", "sweep", "ppo")
+    """What to measure per env, in this order: raw env ceilings, TDPO phases, seeds vmapped,
+    Brax PPO (the ratio to raw needs 'raw' before 'tdpo')."""
     env_option: tuple[str, ...] = ()
     """Config overrides for every env as KEY=VALUE (e.g. --env-option solver_loop=fixed); the
     'default' solver setting still runs MuJoCo's own solver fields."""
@@ -293,16 +294,34 @@ def run_bench(
         "ppo": [],
     }
     for name in settings.envs:
-        solvers = solver_settings(name, settings.solvers, env_overrides)
-        # TDPO runs with the env's own solver settings ('ours', or 'n/a' for non-MJX envs; the first
-        # asked for otherwise); the raw ceiling is measured for every setting, at the asked lane
-        # counts and at TDPO's sampling lane count.
-        label = "ours" if "ours" in solvers else next(iter(solvers))
-        overrides = solvers[label]
-        phases = tdpo_phases(name, overrides, tdpo, settings.repeats)
-        log(f"tdpo {name} [{label}]: iteration {phases['iteration_s']:.3g} s")
+        _measure_env(name, settings, tdpo, env_overrides, result, log, save)
+    result["peak_memory_bytes"] = peak_memory_bytes()
+    return result
+
+
+def _measure_env(
+    name: str,
+    settings: BenchSettings,
+    tdpo: dict[str, Any],
+    env_overrides: dict[str, Any],
+    result: dict[str, Any],
+    log: Callable[[str], None],
+    save: Callable[[dict[str, Any]], None],
+) -> None:
+    """Appends `settings.sections` for env `name` to `result`, in the order asked."""
+    solvers = solver_settings(name, settings.solvers, env_overrides)
+    # TDPO runs with the env's own solver settings ('ours', or 'n/a' for non-MJX envs; the first
+    # asked for otherwise); the raw ceiling is measured for every setting, at the asked lane
+    # counts and at TDPO's sampling lane count. Sections run in the order asked (cheap ones
+    # first keeps the most of a run cut short by a time limit).
+    label = "ours" if "ours" in solvers else next(iter(solvers))
+    overrides = solvers[label]
+    config, _ = for_env(envs.make(name, **overrides), **tdpo)
+    sampling_lanes = devine.num_rollouts(config, envs.make(name).action_size)
+
+    def measure_raw() -> None:
         for solver, solver_overrides in solvers.items():
-            for n in sorted({*settings.lanes, phases["sampling_lanes"]}):
+            for n in sorted({*settings.lanes, sampling_lanes}):
                 row = raw_env(
                     name,
                     solver_overrides,
@@ -316,11 +335,16 @@ def run_bench(
                     f"raw {name} [{solver}] {n} lanes: {row['env_steps_per_s']:.3g} steps/s, "
                     f"{row['step_latency_us']:.1f} µs/step"
                 )
+                save(result)
+
+    def measure_tdpo() -> None:
+        phases = tdpo_phases(name, overrides, tdpo, settings.repeats)
+        log(f"tdpo {name} [{label}]: iteration {phases['iteration_s']:.3g} s")
         ceiling = next(
-            r["env_steps_per_s"]
-            for r in result["raw"]
-            if (r["env"], r["solver"], r["lanes"]) == (name, label, phases["sampling_lanes"])
-        )
+            (r["env_steps_per_s"] for r in result["raw"]
+             if (r["env"], r["solver"], r["lanes"]) == (name, label, sampling_lanes)),
+            float("nan"),
+        )  # fmt: skip
         phases.update(
             solver=label,
             raw_env_steps_per_s=ceiling,
@@ -328,30 +352,40 @@ def run_bench(
         )
         result["tdpo"].append(phases)
         save(result)
-        if settings.seeds > 1:
-            # One seed is the plain iteration timed above; S seeds are one vmapped iteration.
-            single = {"env": name, "seeds": 1, "iteration_s": phases["iteration_s"],
-                      "compile_s": phases["iteration_compile_s"],
-                      "train_env_steps_per_s": phases["train_env_steps_per_s"]}  # fmt: skip
-            row = sweep_speedup(name, overrides, tdpo, settings.seeds, settings.repeats)
-            row["speedup_over_one_seed"] = (
-                row["train_env_steps_per_s"] / single["train_env_steps_per_s"]
+
+    def measure_sweep() -> None:
+        if settings.seeds == 1:
+            return
+        # S seeds are one vmapped iteration; one seed is the plain iteration, timed here
+        # again when the tdpo section did not run.
+        one = next((r for r in result["tdpo"] if r["env"] == name), None)
+        one = one or tdpo_phases(name, overrides, tdpo, settings.repeats)
+        single = {"env": name, "seeds": 1, "iteration_s": one["iteration_s"],
+                  "compile_s": one["iteration_compile_s"],
+                  "train_env_steps_per_s": one["train_env_steps_per_s"]}  # fmt: skip
+        row = sweep_speedup(name, overrides, tdpo, settings.seeds, settings.repeats)
+        row["speedup_over_one_seed"] = (
+            row["train_env_steps_per_s"] / single["train_env_steps_per_s"]
+        )
+        for r in (single, row):
+            r["minutes_for_paper_budget"] = minutes_for_budget(
+                r["compile_s"], r["train_env_steps_per_s"]
             )
-            for r in (single, row):
-                r["minutes_for_paper_budget"] = minutes_for_budget(
-                    r["compile_s"], r["train_env_steps_per_s"]
-                )
-            result["sweep"] += [{**single, "solver": label}, {**row, "solver": label}]
-            log(f"sweep {name}: {settings.seeds} seeds, iteration {row['iteration_s']:.3g} s")
-            save(result)
-        if settings.ppo:
-            horizon = settings.horizon or envs.make(name).tdpo_defaults["horizon"]
-            row = brax_ppo(name, overrides, settings.ppo_lanes, horizon)
-            result["ppo"].append({**row, "solver": label})
-            log(f"ppo {name}: {row['env_steps_per_s']:.3g} env steps/s")
-            save(result)
-    result["peak_memory_bytes"] = peak_memory_bytes()
-    return result
+        result["sweep"] += [{**single, "solver": label}, {**row, "solver": label}]
+        log(f"sweep {name}: {settings.seeds} seeds, iteration {row['iteration_s']:.3g} s")
+        save(result)
+
+    def measure_ppo() -> None:
+        horizon = settings.horizon or envs.make(name).tdpo_defaults["horizon"]
+        row = brax_ppo(name, overrides, settings.ppo_lanes, horizon)
+        result["ppo"].append({**row, "solver": label})
+        log(f"ppo {name}: {row['env_steps_per_s']:.3g} env steps/s")
+        save(result)
+
+    measure = {"raw": measure_raw, "tdpo": measure_tdpo, "sweep": measure_sweep,
+               "ppo": measure_ppo}  # fmt: skip
+    for section in settings.sections:
+        measure[section]()
 
 
 def format_tables(result: dict[str, Any]) -> str:

@@ -218,6 +218,9 @@ def bench_main(argv: list[str] | None = None) -> None:
     solvers = [s for s in args.solvers if s not in ("default", "ours")]
     if solvers or not args.solvers:
         problems.append(f"--solvers takes 'default' and/or 'ours', got {list(args.solvers)}")
+    sections = [s for s in args.sections if s not in ("raw", "tdpo", "sweep", "ppo")]
+    if sections or not args.sections:
+        problems.append(f"--sections takes raw, tdpo, sweep and/or ppo, got {list(args.sections)}")
     if not unknown:  # every override must be valid for every env, before anything is timed
         try:
             overrides = parse_env_options(args.env_option)
