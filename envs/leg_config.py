@@ -58,7 +58,7 @@ class LegConfig:
     solver_ls_iterations: int = 4  # mj opt.ls_iterations (MuJoCo default 50)
     solver_tolerance: float = 1e-8  # mj opt.tolerance (MuJoCo default 1e-8)
     # "while": mjx.step's early-exit solver loop; "fixed": always the whole budget, with no
-    # data-dependent loop (envs/leg_solver.py says why that is faster on a GPU)
+    # data-dependent loop (envs/leg_solver.py says why that can be faster on a GPU)
     solver_loop: str = "while"
 
     def __post_init__(self):

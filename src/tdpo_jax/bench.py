@@ -316,8 +316,9 @@ def _measure_env(
     # first keeps the most of a run cut short by a time limit).
     label = "ours" if "ours" in solvers else next(iter(solvers))
     overrides = solvers[label]
-    config, _ = for_env(envs.make(name, **overrides), **tdpo)
-    sampling_lanes = devine.num_rollouts(config, envs.make(name).action_size)
+    env = envs.make(name, **overrides)
+    config, _ = for_env(env, **tdpo)
+    sampling_lanes = devine.num_rollouts(config, env.action_size)
 
     def measure_raw() -> None:
         for solver, solver_overrides in solvers.items():
@@ -376,7 +377,7 @@ def _measure_env(
         save(result)
 
     def measure_ppo() -> None:
-        horizon = settings.horizon or envs.make(name).tdpo_defaults["horizon"]
+        horizon = settings.horizon or env.tdpo_defaults["horizon"]
         row = brax_ppo(name, overrides, settings.ppo_lanes, horizon)
         result["ppo"].append({**row, "solver": label})
         log(f"ppo {name}: {row['env_steps_per_s']:.3g} env steps/s")
