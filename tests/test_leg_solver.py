@@ -1,0 +1,40 @@
+"""LegConfig.solver_loop = "fixed" (envs/leg_solver.py) inside the leg env.
+
+The fixed loop runs every Newton iteration of the budget whatever `solver_tolerance` says, so with
+a loose tolerance it must still land where the early-exit loop lands at the tight default, while
+the early-exit loop at that loose tolerance stops short (so the comparison can fail: a wiring that
+ignored `solver_loop` would follow the loose early-exit loop). Float64, 200 steps of 4 kHz from a
+state that starts in ground contact. The C-engine agreement of the fixed loop is in
+test_leg_c_engine.py.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from tdpo_jax import envs
+
+
+def _qpos_trajectory(**overrides) -> np.ndarray:
+    env = envs.make("leg", pos_slider_init=(0.25, 0.25), **overrides)  # foot on the ground
+
+    def step(state, _):
+        state = env.step(state, jnp.zeros(env.action_size))
+        return state, state.pipeline_state.data.qpos
+
+    run = jax.jit(lambda s: jax.lax.scan(step, s, None, length=200)[1])
+    return np.asarray(run(env.reset(jax.random.PRNGKey(0))))
+
+
+def test_the_fixed_loop_runs_the_whole_budget_in_the_env(x64):
+    tight = _qpos_trajectory(solver_loop="while")
+    fixed_loose = _qpos_trajectory(solver_loop="fixed", solver_tolerance=0.5)
+    while_loose = _qpos_trajectory(solver_loop="while", solver_tolerance=0.5)
+    assert np.max(np.abs(fixed_loose - tight)) < 1e-9
+    assert np.max(np.abs(while_loose - tight)) > 1e-7  # the early exit does change the result
+
+
+def test_a_bad_solver_loop_is_named():
+    with pytest.raises(ValueError, match="solver_loop must be 'while' or 'fixed', got 'fast'"):
+        envs.make("leg", solver_loop="fast")
