@@ -20,30 +20,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
-import time
 from pathlib import Path
 
 import jax
 
 from tdpo_jax import envs
+from tdpo_jax.bench import timed
 from tdpo_jax.config import for_env
 from tdpo_jax.envs.leg_physics import physics_step
 from tdpo_jax.iteration import init_train_state
 from tdpo_jax.policy import apply_policy
-
-
-def median_time(fn, *args, repeats: int) -> tuple[float, float]:
-    """(first call incl. compile s, median of `repeats` further calls s)."""
-    start = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    first = time.perf_counter() - start
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        times.append(time.perf_counter() - start)
-    return first, statistics.median(times)
 
 
 def probe(env_name: str, solver: tuple[int, int], loop: str, lanes: int, steps: int,
@@ -78,7 +64,7 @@ def probe(env_name: str, solver: tuple[int, int], loop: str, lanes: int, steps: 
         ("physics", jax.jit(lambda d: physics_scan(d, steps)[1]), states.pipeline_state.data),
         ("env", lambda s: timed_env(s)[1], states),
     ):
-        compile_s, run_s = median_time(fn, start, repeats=repeats)
+        compile_s, run_s = timed(fn, start, repeats=repeats)
         rows.append({
             "env": env_name, "kind": kind, "solver": f"{iterations}/{ls_iterations}", "loop": loop,
             "lanes": lanes, "steps": steps, "unroll": unroll, "compile_s": compile_s,
