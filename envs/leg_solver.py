@@ -2,10 +2,11 @@
 
 Why: MJX's `solver.solve` runs its Newton iterations in a `lax.while_loop` that stops once the
 cost improvement and gradient fall under `opt.tolerance`. Under vmap the loop runs until every lane
-has converged (or the budget is spent), and on a GPU every iteration of a data-dependent loop ends
-with a device-to-host copy of the predicate and a stream synchronisation: 8 host round trips per
-4 kHz step at our budget, each of which drains the launch queue. A loop with a static trip count
-has no predicate to read back. The iterate is unchanged: a Newton iteration from a converged
+has converged (or the budget is spent), and XLA's GPU runtime ends every iteration of a loop whose
+trip count is unknown at compile time with a device-to-host copy of the predicate and a wait for
+it: up to 8 host round trips per 4 kHz step at our budget. A loop with a static trip count has no
+predicate to read back. (What that saves on a GPU is not measured yet: BENCHMARKS.md.) The
+iterate is unchanged: a Newton iteration from a converged
 qacc is a no-op up to rounding (the line search keeps qacc unless the cost decreases), so running
 the whole budget gives the result of the early-exit loop to within the solver tolerance; the
 tests check both against each other and against MuJoCo's C engine.
