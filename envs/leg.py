@@ -43,14 +43,14 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State
-from mujoco import mjx
 
-from tdpo_jax.envs import leg_physics as physics
 from tdpo_jax.envs.base import scaled_tdpo_defaults
 from tdpo_jax.envs.leg_config import LegConfig
 from tdpo_jax.envs.leg_delay import delay_line, push
+from tdpo_jax.envs.leg_fused import FusedPhysics
 from tdpo_jax.envs.leg_motor import MotorState, dyno_saturation, integrate_motor, motor_roots
 from tdpo_jax.envs.leg_observation import noise_row, noise_table, observe
+from tdpo_jax.envs.leg_physics import MjxPhysics, load_mj_model
 from tdpo_jax.envs.leg_reward import RewardInputs, reward_terms, reward_vector, unstable_reward
 
 # reference train.py:56-58: act_x = β = 45 N·m, rew_x = α = 75 (appendix C.9 scaling rule).
@@ -66,7 +66,7 @@ PHYSICS_METRICS = (
 class LegState(NamedTuple):
     """Everything the leg carries between steps (the Brax State's `pipeline_state`)."""
 
-    data: mjx.Data  # physics at s_k; derived fields are from the forward pass at s_{k−1}
+    data: Any  # physics at s_k (mjx.Data or FusedData); derived fields from the pass at s_{k−1}
     motor: MotorState  # (y_k, ẏ_k), [2] each
     torque_buffer: jax.Array  # [Dτ+1, 2] torque commands, oldest first
     obs_buffer: jax.Array  # [Do+1, 4] observations, oldest first
@@ -90,10 +90,9 @@ class Leg(Env):
 
     def __init__(self, config: LegConfig):
         self.config = config
-        self.mj_model = physics.load_mj_model(config)
-        self.sys = mjx.put_model(self.mj_model, impl="jax")
-        self.ids = physics.leg_ids(self.mj_model, self.sys)
-        self._data0 = mjx.make_data(self.sys)
+        self.mj_model = load_mj_model(config)
+        backend = FusedPhysics if config.physics == "fused" else MjxPhysics
+        self.physics = backend(self.mj_model, config)
         self._noise = jnp.asarray(noise_table() if config.obs_noise else noise_table() * 0.0)
         self._roots = motor_roots(config.motor_period, config.motor_overshoot)
         self._terms = reward_terms(config)
@@ -132,30 +131,28 @@ class Leg(Env):
 
     @property
     def backend(self) -> str:
-        return "mjx"
+        return "mjx" if self.config.physics == "mjx" else "jax"
 
     def reset(self, rng: jax.Array) -> State:
         """Draws the initial state and noise offset from `rng` (§6.7) and returns o(s_0)."""
-        cfg, ids = self.config, self.ids
+        cfg = self.config
         keys = jax.random.split(rng, 7)
         ranges = (cfg.pos_slider_init, cfg.theta_hip_init, cfg.theta_knee_init,
                   cfg.vel_slider_init, cfg.omega_hip_init, cfg.omega_knee_init)  # fmt: skip
-        draws = [jax.random.uniform(k, (), self._data0.qpos.dtype, lo, hi)
+        dtype = jnp.zeros(()).dtype  # float64 under jax_enable_x64, as mjx.make_data
+        draws = [jax.random.uniform(k, (), dtype, lo, hi)
                  for k, (lo, hi) in zip(keys[:6], ranges, strict=True)]  # fmt: skip
         noise_index = jax.random.randint(keys[6], (), *cfg.noise_index_range, dtype=jnp.int32)
-        order = jnp.array([ids.qpos_slider, *ids.qpos_joints])
-        qpos = self._data0.qpos.at[order].set(jnp.stack(draws[:3]))
-        qvel = self._data0.qvel.at[order].set(jnp.stack(draws[3:]))
-        data = mjx.forward(self.sys, self._data0.replace(qpos=qpos, qvel=qvel))
+        data = self.physics.init(jnp.stack(draws[:3]), jnp.stack(draws[3:]))
         obs = self._observe(data, noise_index, jnp.int32(-1))
-        zeros2 = jnp.zeros(2, qpos.dtype)
+        zeros2 = jnp.zeros(2, dtype)
         state = LegState(
             data=data,
             motor=MotorState(zeros2, zeros2),
             torque_buffer=delay_line(zeros2, cfg.torque_delay_steps),
             obs_buffer=delay_line(obs, cfg.obs_delay_steps),
             reward_buffer=delay_line(
-                jnp.zeros(1 + len(self._terms), qpos.dtype), max(cfg.obs_delay_steps - 1, 0)
+                jnp.zeros(1 + len(self._terms), dtype), max(cfg.obs_delay_steps - 1, 0)
             ),
             obs_now=obs,
             torque_prev=zeros2,
@@ -165,9 +162,9 @@ class Leg(Env):
             noise_index=noise_index,
             stable=jnp.ones((), bool),
         )
-        no_reward = jnp.zeros(1 + len(self._terms), qpos.dtype)
+        no_reward = jnp.zeros(1 + len(self._terms), dtype)
         metrics = self._metrics(no_reward, self._physics_metrics(data, data, zeros2))
-        zero = jnp.zeros((), qpos.dtype)
+        zero = jnp.zeros((), dtype)
         return State(pipeline_state=state, obs=obs, reward=zero, done=zero, metrics=metrics)
 
     def step(self, state: State, action: jax.Array) -> State:
@@ -195,27 +192,25 @@ class Leg(Env):
 
     def _inner_step(self, s: LegState, command: jax.Array) -> tuple[LegState, tuple]:
         """One inner step k (module docstring, items 1-6)."""
-        cfg, ids = self.config, self.ids
+        cfg, phys = self.config, self.physics
         first = s.step == 0
         torque_buffer, target = push(s.torque_buffer, command.astype(s.obs_now.dtype), first)
-        omega = s.data.qvel[jnp.array(ids.dof_joints)]
+        _, omega = phys.joint_state(s.data)
         requested = s.motor.torque if cfg.use_motor_model else target
         applied = cfg.output_torque_scale * dyno_saturation(requested, jnp.abs(omega))
         motor = s.motor
         if cfg.use_motor_model:
             motor = integrate_motor(s.motor, target, cfg.inner_dt, *self._roots)
-        stepped = physics.physics_step(
-            self.sys, s.data.replace(ctrl=applied), cfg.physics_per_inner, cfg.solver_loop
-        )
-        stable = s.stable & physics.is_finite(stepped)
-        data = physics.freeze_unstable(stable, stepped, s.data)
+        stepped = phys.step(s.data, applied, cfg.physics_per_inner)
+        stable = s.stable & phys.is_finite(stepped)
+        data = phys.freeze_unstable(stable, stepped, s.data)
         obs_next = jnp.where(stable, self._observe(data, s.noise_index, s.step), s.obs_now)
         if cfg.obs_delay_steps > 0:  # separate_mjstep1_mjstep2: r(s_k), force of solve at s_{k−1}
             kin, solved, reward_obs, reward_ok = stepped, s.data, s.obs_now, s.stable
         else:  # mjstep1_after_mjstep: r(s_{k+1}), force of the solve at s_k
-            kin, solved = physics.refresh_positions(self.sys, data), data
+            kin, solved = phys.refresh(data), data
             reward_obs, reward_ok = obs_next, stable
-        force_z, in_contact = physics.foot_force_z(self.sys, solved, kin, ids.ncon)
+        force_z, in_contact = self._foot_force_z(solved, kin)
         touched = s.touched | in_contact
         inputs = self._reward_inputs(kin, reward_obs, s, force_z, touched)
         rewards = jnp.where(
@@ -229,23 +224,35 @@ class Leg(Env):
         )  # fmt: skip
         return leg, (rewards, obs, self._physics_metrics(s.data, stepped, applied))
 
-    def _observe(self, data: mjx.Data, noise_index: jax.Array, step: jax.Array) -> jax.Array:
-        ids = self.ids
+    def _observe(self, data: Any, noise_index: jax.Array, step: jax.Array) -> jax.Array:
         noise = noise_row(self._noise, noise_index, step)
-        theta = data.qpos[jnp.array(ids.qpos_joints)]
-        omega = data.qvel[jnp.array(ids.dof_joints)]
+        theta, omega = self.physics.joint_state(data)
         return observe(theta, omega, noise, self.config.omega_noise_scale)
 
+    def _foot_force_z(self, solved: Any, collided: Any) -> tuple[jax.Array, jax.Array]:
+        """Ground force on the lower leg as the reference's `_get_contact_state` reads it.
+
+        The reference loops over the contacts of the state being rewarded and keeps the LAST
+        match (slot order: knee end, then foot end, as MuJoCo's plane-capsule), and reads its
+        force with mj_contactForce right after mj_step1, when efc_force still holds the PREVIOUS
+        solve. So the activity comes from `collided` (the rewarded state), the force from `solved`.
+
+        Returns:
+          (F_z [], in_contact [] bool); F_z = 0 without contact.
+        """
+        active = self.physics.contact_active(collided)
+        force = self.physics.contact_force_z(solved)
+        picked = jnp.zeros((), force.dtype)
+        for i in range(active.shape[0]):
+            picked = jnp.where(active[i], force[i], picked)
+        return picked, jnp.any(active)
+
     def _reward_inputs(
-        self, kin: mjx.Data, obs: jax.Array, s: LegState, force_z: jax.Array, touched: jax.Array
+        self, kin: Any, obs: jax.Array, s: LegState, force_z: jax.Array, touched: jax.Array
     ) -> RewardInputs:
-        sites = kin.site_xpos
         return RewardInputs(
             obs=obs,
-            hip_z=sites[self.ids.site_hip, 2],
-            knee_z=sites[self.ids.site_knee, 2],
-            foot_x=sites[self.ids.site_foot, 0],
-            foot_z=sites[self.ids.site_foot, 2],
+            **self.physics.positions(kin),
             torque=s.torque_prev,
             torque_old=s.torque_prev2,
             foot_force_z=force_z,
@@ -253,16 +260,14 @@ class Leg(Env):
         )
 
     def _physics_metrics(
-        self, before: mjx.Data, stepped: mjx.Data, applied: jax.Array
+        self, before: Any, stepped: Any, applied: jax.Array
     ) -> dict[str, jax.Array]:
         """s_k (qpos/qvel of `before`, kinematics and contact solve of `stepped`) and u_k."""
-        ids, sites = self.ids, stepped.site_xpos
-        theta = before.qpos[jnp.array(ids.qpos_joints)]
-        omega = before.qvel[jnp.array(ids.dof_joints)]
-        force = physics.contact_force_z(self.sys, stepped, ids.ncon)
-        values = (theta[0], theta[1], omega[0], omega[1], sites[ids.site_hip, 2],
-                  sites[ids.site_knee, 2], sites[ids.site_foot, 2], sites[ids.site_foot, 0],
-                  applied[0], applied[1], jnp.sum(force))  # fmt: skip
+        theta, omega = self.physics.joint_state(before)
+        pos = self.physics.positions(stepped)
+        force = self.physics.contact_force_z(stepped)
+        values = (theta[0], theta[1], omega[0], omega[1], pos["hip_z"], pos["knee_z"],
+                  pos["foot_z"], pos["foot_x"], applied[0], applied[1], jnp.sum(force))  # fmt: skip
         return dict(zip(PHYSICS_METRICS, values, strict=True))
 
     def _metrics(self, rewards: jax.Array, phys: dict[str, jax.Array]) -> dict[str, jax.Array]:

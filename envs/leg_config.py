@@ -51,9 +51,15 @@ class LegConfig:
     pos_slider_init: tuple[float, float] = (0.4, 0.8)  # reference: pos_slider_init (hip height)
     vel_slider_init: tuple[float, float] = (0.0, 0.0)  # reference: vel_slider_init
     noise_index_range: tuple[int, int] = (0, 400)  # randint [lo, hi) (binding.py noise_index)
-    # --- contact and solver ---
+    # --- physics, contact and solver ---
+    # "fused": our straight-line JAX physics of this model (envs/leg_fused.py, the default);
+    # "mjx": MuJoCo MJX, the oracle it is tested against (same model, same results)
+    physics: str = "fused"
     ground_contact: str = "compliant"  # reference: ground_contact_type (compliant_v2)
-    # MJX solver budget; see the "Solver settings" note in envs/leg.py for why these defaults.
+    # fused physics: Newton iterations per step, each with an exact line search (no early exit);
+    # 5 converge from a cold start on every tested contact state (tests/test_leg_fused.py)
+    fused_iterations: int = 5
+    # MJX (physics="mjx") solver budget; the "Solver settings" note in envs/leg.py says why.
     solver_iterations: int = 8  # mj opt.iterations (MuJoCo default 100)
     solver_ls_iterations: int = 4  # mj opt.ls_iterations (MuJoCo default 50)
     solver_tolerance: float = 1e-8  # mj opt.tolerance (MuJoCo default 1e-8)
@@ -68,6 +74,12 @@ class LegConfig:
             raise ValueError(
                 f"ground_contact must be one of {sorted(CONTACT_PARAMS)}, "
                 f"got {self.ground_contact!r}"
+            )
+        if self.physics not in ("fused", "mjx"):
+            raise ValueError(f"physics must be 'fused' or 'mjx', got {self.physics!r}")
+        if not isinstance(self.fused_iterations, int) or self.fused_iterations < 1:
+            raise ValueError(
+                f"fused_iterations must be an integer ≥ 1, got {self.fused_iterations!r}"
             )
         if self.solver_loop not in ("while", "fixed"):
             raise ValueError(f"solver_loop must be 'while' or 'fixed', got {self.solver_loop!r}")

@@ -36,7 +36,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from tdpo_jax.envs.leg_fused_model import MJ_MINVAL, FusedModel
+from tdpo_jax.envs.leg_fused_model import MJ_MINVAL, FusedModel, fused_model
 from tdpo_jax.envs.leg_fused_solver import (
     Problem,
     Row,
@@ -217,3 +217,54 @@ def refresh_positions(fm: FusedModel, data: FusedData) -> FusedData:
     kin = kinematics(fm, data.qpos)
     dists = jnp.stack([end_z - fm.capsule_radius for _, end_z in kin.ends])
     return data._replace(site_xz=kin.site_xz(), contact_dist=dists)
+
+
+class FusedPhysics:
+    """The leg stepped by this module: the same methods as `leg_physics.MjxPhysics`."""
+
+    def __init__(self, mj_model, config):
+        self.model = fused_model(mj_model)
+        self.iterations = config.fused_iterations
+
+    def init(self, qpos: jax.Array, qvel: jax.Array) -> FusedData:
+        """mj_forward at (qpos, qvel) [3] each, in the leg's order."""
+        return init_data(self.model, qpos, qvel, self.iterations)
+
+    def step(self, data: FusedData, ctrl: jax.Array, substeps: int) -> FusedData:
+        ctrl = ctrl.astype(data.qpos.dtype)
+        if substeps == 1:
+            return step(self.model, data, ctrl, self.iterations)
+        return jax.lax.scan(
+            lambda d, _: (step(self.model, d, ctrl, self.iterations), None), data, None, substeps
+        )[0]
+
+    def refresh(self, data: FusedData) -> FusedData:
+        return refresh_positions(self.model, data)
+
+    def joint_state(self, data: FusedData) -> tuple[jax.Array, jax.Array]:
+        """(θ [2], ω [2]) of hip and knee."""
+        return data.qpos[1:], data.qvel[1:]
+
+    def positions(self, data: FusedData) -> dict[str, jax.Array]:
+        """hip_z, knee_z, foot_x, foot_z of the last forward pass."""
+        xz = data.site_xz
+        return {"hip_z": xz[0, 1], "knee_z": xz[1, 1], "foot_x": xz[2, 0], "foot_z": xz[2, 1]}
+
+    def contact_active(self, data: FusedData) -> jax.Array:
+        return data.contact_dist < 0
+
+    def contact_force_z(self, data: FusedData) -> jax.Array:
+        return data.contact_force_z
+
+    def is_finite(self, data: FusedData) -> jax.Array:
+        """MuJoCo's stability check (mj_isStable): qpos, qvel and qacc all finite."""
+        return jnp.all(jnp.isfinite(jnp.concatenate([data.qpos, data.qvel, data.qacc])))
+
+    def freeze_unstable(self, stable: jax.Array, stepped: FusedData, previous: FusedData):
+        """`stepped`, or where not `stable` the integrated state of `previous`."""
+        return stepped._replace(
+            qpos=jnp.where(stable, stepped.qpos, previous.qpos),
+            qvel=jnp.where(stable, stepped.qvel, previous.qvel),
+            qacc=jnp.where(stable, stepped.qacc, previous.qacc),
+            time=jnp.where(stable, stepped.time, previous.time),
+        )

@@ -1,8 +1,14 @@
-"""The leg's MuJoCo model and the physics-level helpers the env reads it through (§6.1).
+"""The leg's MuJoCo model, and its MJX physics backend (`LegConfig.physics="mjx"`) (§6.1).
 
-`load_mj_model` builds the MjModel that both MJX and MuJoCo's C engine run (tests compare the two
-on it), with the reference's load-time overrides applied: the timestep and the ground-contact
-pair's solref/solimp (SimIF.cpp:942, 1008-1027), plus our solver budget.
+`load_mj_model` builds the MjModel that MJX, MuJoCo's C engine and the fused physics all run
+(tests compare them on it), with the reference's load-time overrides applied: the timestep and the
+ground-contact pair's solref/solimp (SimIF.cpp:942, 1008-1027), plus our MJX solver budget.
+
+A physics backend is what the leg env (envs/leg.py) steps and reads the state through; both
+(`MjxPhysics` here, `FusedPhysics` in leg_fused.py) have the same methods and keep the same
+semantics as `mjx.Data` after `mjx.step`: qpos/qvel of s_k, the derived quantities (site
+positions, contacts, contact forces) from the forward pass at s_{k−1}. Positions and velocities
+come in the leg's order (hip height, θ_hip, θ_knee).
 """
 
 from __future__ import annotations
@@ -119,22 +125,48 @@ def contact_force_z(sys: mjx.Model, data: mjx.Data, ncon: int) -> jax.Array:
     )
 
 
-def foot_force_z(
-    sys: mjx.Model, solved: mjx.Data, collided: mjx.Data, ncon: int
-) -> tuple[jax.Array, jax.Array]:
-    """Ground force on the lower leg as the reference's `_get_contact_state` reads it.
+class MjxPhysics:
+    """The leg stepped by `mjx.step` (the oracle; MJX's JAX implementation, never Warp)."""
 
-    The reference loops over the contacts of the state being rewarded and keeps the LAST match
-    (MJX slot order: knee end, then foot end, as MuJoCo's plane-capsule), and reads its force
-    with mj_contactForce right after mj_step1, when efc_force still holds the PREVIOUS solve.
-    So the activity comes from `collided` (the rewarded state) and the force from `solved`.
+    def __init__(self, mj_model: mujoco.MjModel, config: LegConfig):
+        self.sys = mjx.put_model(mj_model, impl="jax")
+        self.ids = leg_ids(mj_model, self.sys)
+        self._data0 = mjx.make_data(self.sys)
+        self._order = jnp.array([self.ids.qpos_slider, *self.ids.qpos_joints])
+        self._config = config
 
-    Returns:
-      (F_z [], in_contact [] bool); F_z = 0 without contact.
-    """
-    active = contact_active(collided)
-    force = contact_force_z(sys, solved, ncon)
-    picked = jnp.zeros((), force.dtype)
-    for i in range(ncon):
-        picked = jnp.where(active[i], force[i], picked)
-    return picked, jnp.any(active)
+    def init(self, qpos: jax.Array, qvel: jax.Array) -> mjx.Data:
+        """mj_forward at (qpos, qvel) [3] each, in the leg's order."""
+        data = self._data0.replace(
+            qpos=self._data0.qpos.at[self._order].set(qpos.astype(self._data0.qpos.dtype)),
+            qvel=self._data0.qvel.at[self._order].set(qvel.astype(self._data0.qvel.dtype)),
+        )
+        return mjx.forward(self.sys, data)
+
+    def step(self, data: mjx.Data, ctrl: jax.Array, substeps: int) -> mjx.Data:
+        return physics_step(self.sys, data.replace(ctrl=ctrl), substeps, self._config.solver_loop)
+
+    def refresh(self, data: mjx.Data) -> mjx.Data:
+        return refresh_positions(self.sys, data)
+
+    def joint_state(self, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
+        """(θ [2], ω [2]) of hip and knee."""
+        return data.qpos[jnp.array(self.ids.qpos_joints)], data.qvel[jnp.array(self.ids.dof_joints)]
+
+    def positions(self, data: mjx.Data) -> dict[str, jax.Array]:
+        """hip_z, knee_z, foot_x, foot_z of the last forward pass."""
+        sites, ids = data.site_xpos, self.ids
+        return {"hip_z": sites[ids.site_hip, 2], "knee_z": sites[ids.site_knee, 2],
+                "foot_x": sites[ids.site_foot, 0], "foot_z": sites[ids.site_foot, 2]}  # fmt: skip
+
+    def contact_active(self, data: mjx.Data) -> jax.Array:
+        return contact_active(data)
+
+    def contact_force_z(self, data: mjx.Data) -> jax.Array:
+        return contact_force_z(self.sys, data, self.ids.ncon)
+
+    def is_finite(self, data: mjx.Data) -> jax.Array:
+        return is_finite(data)
+
+    def freeze_unstable(self, stable: jax.Array, stepped: mjx.Data, previous: mjx.Data) -> mjx.Data:
+        return freeze_unstable(stable, stepped, previous)
