@@ -59,6 +59,8 @@ class LegConfig:
     # fused physics: Newton iterations per step, each with an exact line search (no early exit);
     # 5 converge from a cold start on every tested contact state (tests/test_leg_fused.py)
     fused_iterations: int = 5
+    # fused physics: an optimisation barrier between Newton iterations (one XLA fusion each)
+    fused_barrier: bool = False
     # MJX (physics="mjx") solver budget; the "Solver settings" note in envs/leg.py says why.
     solver_iterations: int = 8  # mj opt.iterations (MuJoCo default 100)
     solver_ls_iterations: int = 4  # mj opt.ls_iterations (MuJoCo default 50)

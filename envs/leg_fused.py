@@ -163,8 +163,15 @@ class Forward(NamedTuple):
     contact_force_z: jax.Array  # [2]
 
 
-def forward(fm: FusedModel, qpos: jax.Array, qvel: jax.Array, ctrl: jax.Array,
-            qacc_warmstart: jax.Array, iterations: int) -> Forward:  # fmt: skip
+def forward(
+    fm: FusedModel,
+    qpos: jax.Array,
+    qvel: jax.Array,
+    ctrl: jax.Array,
+    qacc_warmstart: jax.Array,
+    iterations: int,
+    barrier: bool = False,
+) -> Forward:
     """Kinematics, contacts, smooth dynamics and the constraint solve at (qpos, qvel, ctrl)."""
     v = (qvel[0], qvel[1], qvel[2])
     kin = kinematics(fm, qpos)
@@ -172,7 +179,8 @@ def forward(fm: FusedModel, qpos: jax.Array, qvel: jax.Array, ctrl: jax.Array,
     contact_rows, dists = _contact_rows(fm, kin, v)
     rows = _friction_rows(fm, v) + contact_rows
     problem = Problem(mass, cholesky_solve(mass, qfrc_smooth), rows)
-    qacc = solve(problem, (qacc_warmstart[0], qacc_warmstart[1], qacc_warmstart[2]), iterations)
+    warm = (qacc_warmstart[0], qacc_warmstart[1], qacc_warmstart[2])
+    qacc = solve(problem, warm, iterations, barrier)
     forces = [-row_slope(row, x) for row, x in zip(rows, residuals(problem, qacc), strict=True)]
     qfrc = qfrc_smooth
     for row, force in zip(rows, forces, strict=True):
@@ -184,9 +192,10 @@ def forward(fm: FusedModel, qpos: jax.Array, qvel: jax.Array, ctrl: jax.Array,
     return Forward(qacc, mass, qfrc, kin, dists, force_z)
 
 
-def step(fm: FusedModel, data: FusedData, ctrl: jax.Array, iterations: int) -> FusedData:
+def step(fm: FusedModel, data: FusedData, ctrl: jax.Array, iterations: int,
+         barrier: bool = False) -> FusedData:  # fmt: skip
     """mj_step: the forward pass at data's state, then Euler with implicit joint damping."""
-    f = forward(fm, data.qpos, data.qvel, ctrl, data.qacc, iterations)
+    f = forward(fm, data.qpos, data.qvel, ctrl, data.qacc, iterations, barrier)
     h = fm.timestep
     m00, m01, m02, m11, m12, m22 = f.mass
     damped = (m00 + h * fm.damping[0], m01, m02, m11 + h * fm.damping[1], m12,
@@ -225,6 +234,7 @@ class FusedPhysics:
     def __init__(self, mj_model, config):
         self.model = fused_model(mj_model)
         self.iterations = config.fused_iterations
+        self.barrier = config.fused_barrier
 
     def init(self, qpos: jax.Array, qvel: jax.Array) -> FusedData:
         """mj_forward at (qpos, qvel) [3] each, in the leg's order."""
@@ -232,11 +242,13 @@ class FusedPhysics:
 
     def step(self, data: FusedData, ctrl: jax.Array, substeps: int) -> FusedData:
         ctrl = ctrl.astype(data.qpos.dtype)
+
+        def one(d: FusedData) -> FusedData:
+            return step(self.model, d, ctrl, self.iterations, self.barrier)
+
         if substeps == 1:
-            return step(self.model, data, ctrl, self.iterations)
-        return jax.lax.scan(
-            lambda d, _: (step(self.model, d, ctrl, self.iterations), None), data, None, substeps
-        )[0]
+            return one(data)
+        return jax.lax.scan(lambda d, _: (one(d), None), data, None, substeps)[0]
 
     def refresh(self, data: FusedData) -> FusedData:
         return refresh_positions(self.model, data)

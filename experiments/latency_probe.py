@@ -1,10 +1,12 @@
-"""Where the leg's per-batched-step latency goes: MJX physics alone vs the whole env step (issue 4).
+"""Where the leg's per-batched-step latency goes: the physics alone vs the whole env step.
 
 The TDPO iteration on the 4 kHz leg is latency bound (PERFORMANCE.md): two sequential phases of
 T = 8000 batched steps at a few hundred lanes, where the GPU is far from full and the time per
 step is kernel launches and host round trips, not arithmetic. This probe times, at each lane
 count and MJX solver budget, a jitted `lax.scan` of
-  * `physics`: `mjx.step` alone on the leg's model (fixed ctrl), and
+  * `physics`: the physics step alone (fixed ctrl): `mjx.step` per MJX solver budget
+    (`--solvers iterations/ls_iterations`), or the fused physics per variant
+    (`--fused iterations:barrier`, e.g. 5:0 = 5 Newton iterations, no optimisation barrier), and
   * `env`: the whole `leg` env step under the greedy policy (what TDPO's rollouts run),
 from landed states (`--settle-steps` untimed steps first, in whole scans of `--steps`), so the
 contact solver is exercised. (The env scan compiles during the settle steps: its compile_s is ~0.)
@@ -13,6 +15,7 @@ which lets XLA capture the scan and solver loops as CUDA graphs); the JSON recor
 
 Usage:
   python experiments/latency_probe.py --lanes 216 504 4096 --solvers 8/4 6/3 --json probe.json
+  python experiments/latency_probe.py --lanes 504 --solvers --fused 5:0 5:1 3:1 --json fused.json
 """
 
 from __future__ import annotations
@@ -27,17 +30,14 @@ import jax
 from tdpo_jax import envs
 from tdpo_jax.bench import timed
 from tdpo_jax.config import for_env
-from tdpo_jax.envs.leg_physics import physics_step
 from tdpo_jax.iteration import init_train_state
 from tdpo_jax.policy import apply_policy
 
 
-def probe(env_name: str, solver: tuple[int, int], loop: str, lanes: int, steps: int,
-          settle: int, repeats: int, unroll: int) -> list[dict]:  # fmt: skip
-    """Per-step latency of `physics` and `env` scans for one budget and lane count."""
-    iterations, ls_iterations = solver
-    env = envs.make(env_name, solver_iterations=iterations, solver_ls_iterations=ls_iterations,
-                    solver_loop=loop)  # fmt: skip
+def probe(env_name: str, label: str, options: dict, lanes: int, steps: int, settle: int,
+          repeats: int, unroll: int) -> list[dict]:  # fmt: skip
+    """Per-step latency of `physics` and `env` scans for one physics setting and lane count."""
+    env = envs.make(env_name, **options)
     config, hparams = for_env(env)
     params = init_train_state(config, env, jax.random.PRNGKey(0), hparams).params
 
@@ -50,7 +50,8 @@ def probe(env_name: str, solver: tuple[int, int], loop: str, lanes: int, steps: 
         return jax.lax.scan(step, states, None, length=length, unroll=unroll)
 
     def physics_scan(data, length):
-        step = jax.vmap(lambda d: physics_step(env.sys, d, 1, loop))
+        ctrl = jax.numpy.zeros(2, data.qpos.dtype)
+        step = jax.vmap(lambda d: env.physics.step(d, ctrl, 1))
         return jax.lax.scan(lambda d, _: (step(d), d.qpos[:, 0]), data, None, length=length,
                             unroll=unroll)  # fmt: skip
 
@@ -66,11 +67,11 @@ def probe(env_name: str, solver: tuple[int, int], loop: str, lanes: int, steps: 
     ):
         compile_s, run_s = timed(fn, start, repeats=repeats)
         rows.append({
-            "env": env_name, "kind": kind, "solver": f"{iterations}/{ls_iterations}", "loop": loop,
-            "lanes": lanes, "steps": steps, "unroll": unroll, "compile_s": compile_s,
+            "env": env_name, "kind": kind, "setting": label, "options": options, "lanes": lanes,
+            "steps": steps, "unroll": unroll, "compile_s": compile_s,
             "step_latency_us": 1e6 * run_s / steps, "env_steps_per_s": lanes * steps / run_s,
         })  # fmt: skip
-        print(f"{kind:<8} {rows[-1]['solver']:>5} {loop:>5} {lanes:>6} lanes unroll {unroll}: "
+        print(f"{kind:<8} {label:>18} {lanes:>6} lanes unroll {unroll}: "
               f"{rows[-1]['step_latency_us']:8.1f} µs/step  (compile {compile_s:.1f} s)",
               flush=True)  # fmt: skip
     return rows
@@ -80,7 +81,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="leg")
     parser.add_argument("--lanes", type=int, nargs="+", default=[504])
-    parser.add_argument("--solvers", nargs="+", default=["8/4"], help="iterations/ls_iterations")
+    parser.add_argument("--solvers", nargs="*", default=["8/4"],
+                        help="MJX iterations/ls_iterations")  # fmt: skip
+    parser.add_argument("--fused", nargs="*", default=[],
+                        help="fused physics variants iterations:barrier (0 or 1)")  # fmt: skip
     parser.add_argument(
         "--loops",
         nargs="+",
@@ -94,25 +98,34 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
-    solvers = []
+    settings = []  # (label, env options)
     for text in args.solvers:
         try:
             iterations, ls_iterations = (int(x) for x in text.split("/"))
         except ValueError:
             parser.error(f"--solvers takes iterations/ls_iterations like 8/4, got {text!r}")
-        solvers.append((iterations, ls_iterations))
+        for loop in args.loops:
+            settings.append((f"mjx {text} {loop}", {
+                "physics": "mjx", "solver_iterations": iterations,
+                "solver_ls_iterations": ls_iterations, "solver_loop": loop}))  # fmt: skip
+    for text in args.fused:
+        try:
+            iterations, barrier = (int(x) for x in text.split(":"))
+        except ValueError:
+            parser.error(f"--fused takes iterations:barrier like 5:0, got {text!r}")
+        settings.append((f"fused {text}", {"physics": "fused", "fused_iterations": iterations,
+                                           "fused_barrier": bool(barrier)}))  # fmt: skip
     device = jax.devices()[0]
     result = {"device": f"{device.platform}:{device.device_kind}", "jax": jax.__version__,
               "xla_flags": os.environ.get("XLA_FLAGS", ""), "rows": []}  # fmt: skip
     print(f"{result['device']} jax {result['jax']} XLA_FLAGS={result['xla_flags']!r}", flush=True)
-    for solver in solvers:
-        for loop in args.loops:
-            for lanes in args.lanes:
-                for unroll in args.unroll:
-                    result["rows"] += probe(args.env, solver, loop, lanes, args.steps,
-                                            args.settle_steps, args.repeats, unroll)  # fmt: skip
-                    if args.json:
-                        args.json.write_text(json.dumps(result, indent=2))
+    for label, options in settings:
+        for lanes in args.lanes:
+            for unroll in args.unroll:
+                result["rows"] += probe(args.env, label, options, lanes, args.steps,
+                                        args.settle_steps, args.repeats, unroll)  # fmt: skip
+                if args.json:
+                    args.json.write_text(json.dumps(result, indent=2))
 
 
 if __name__ == "__main__":

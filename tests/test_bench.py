@@ -57,12 +57,16 @@ def test_bench_cli_rejects_bad_input():
 
 
 def test_solver_settings_keep_mujocos_loop_for_default():
-    # an override like solver_loop=fixed applies to 'ours'; 'default' stays MuJoCo's own solver
-    settings = solver_settings("leg", ("default", "ours"), {"solver_loop": "fixed"})
-    assert settings["ours"] == {"solver_loop": "fixed"}
+    # an override like solver_loop=fixed applies to 'mjx'; 'default' stays MuJoCo's own solver
+    settings = solver_settings("leg", ("default", "mjx", "fused"), {"solver_loop": "fixed"})
+    assert settings["mjx"] == {"solver_loop": "fixed", "physics": "mjx"}
     assert settings["default"]["solver_loop"] == "while"
     assert settings["default"]["solver_iterations"] == 100
-    assert solver_settings("pendulum_nlr_v1", ("default", "ours")) == {"n/a": {}}
+    assert settings["default"]["physics"] == "mjx"
+    assert settings["fused"]["physics"] == "fused"
+    assert solver_settings("pendulum_nlr_v1", ("default", "mjx")) == {"n/a": {}}
+    with pytest.raises(ValueError, match=r"unknown solver setting\(s\) \['ours'\]"):
+        solver_settings("leg", ("ours",))
 
 
 def test_bench_cli_rejects_a_bad_env_option():

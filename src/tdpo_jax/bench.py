@@ -63,18 +63,27 @@ def timed(fn: Callable[..., Any], *args: Any, repeats: int) -> tuple[float, floa
     return first, statistics.median(times)
 
 
+SOLVER_LABELS = ("default", "mjx", "fused")
+
+
 def solver_settings(
     env_name: str, which: tuple[str, ...], overrides: dict[str, Any] | None = None
 ) -> dict[str, dict[str, Any]]:
-    """{label: env overrides}: 'default' is MuJoCo's solver budget, 'ours' the env config's own;
-    both on top of `overrides` (the solver fields of 'default' win). Envs without an MJX solver
-    budget get the single setting 'n/a'."""
+    """{label: env overrides} for the leg's physics settings, on top of `overrides`:
+    'default' = MJX with MuJoCo's own solver budget and loop (those fields win), 'mjx' = MJX with
+    the env config's budget, 'fused' = the fused pure-JAX physics. Envs without a choice of
+    physics get the single setting 'n/a'."""
+    unknown = sorted(set(which) - set(SOLVER_LABELS))
+    if unknown:
+        raise ValueError(f"unknown solver setting(s) {unknown}; valid: {list(SOLVER_LABELS)}")
     overrides = overrides or {}
     config = getattr(envs.make(env_name, **overrides), "config", None)
-    if not hasattr(config, "solver_iterations"):
+    if not hasattr(config, "physics"):
         return {"n/a": overrides}
-    default = {**overrides, **{k: v for k, v in DEFAULT_SOLVER.items() if hasattr(config, k)}}
-    return {label: (default if label == "default" else overrides) for label in which}
+    default = {**overrides, **DEFAULT_SOLVER, "physics": "mjx"}
+    by_label = {"default": default, "mjx": {**overrides, "physics": "mjx"},
+                "fused": {**overrides, "physics": "fused"}}  # fmt: skip
+    return {label: by_label[label] for label in which}
 
 
 def raw_env(
@@ -232,9 +241,12 @@ class BenchSettings:
     """Steps of each raw env scan (latency = scan time / raw_steps)."""
     raw_settle_steps: int = 0
     """Untimed steps from reset before the raw scan (e.g. 1600 lets the 4 kHz leg land first)."""
-    solvers: tuple[str, ...] = ("default", "ours")
-    """MJX solver settings: 'default' = MuJoCo's 100 iterations / 50 line-search iterations,
-    'ours' = the env config's defaults. Ignored for envs without an MJX solver."""
+    solvers: tuple[str, ...] = ("default", "mjx", "fused")
+    """Leg physics settings of the raw measurement: 'default' = MJX with MuJoCo's 100 iterations
+    / 50 line-search iterations, 'mjx' = MJX with the env config's budget (8/4), 'fused' = the
+    fused pure-JAX physics. Ignored for envs without a choice of physics."""
+    train_solvers: tuple[str, ...] = ("fused", "mjx")
+    """Settings that the tdpo, sweep and ppo sections run (those also in --solvers come first)."""
     num_pairs: int | None = None
     """TDPO pairs N (default: the env's); small values make a quick CPU run."""
     horizon: int | None = None
@@ -310,13 +322,11 @@ def _measure_env(
 ) -> None:
     """Appends `settings.sections` for env `name` to `result`, in the order asked."""
     solvers = solver_settings(name, settings.solvers, env_overrides)
-    # TDPO runs with the env's own solver settings ('ours', or 'n/a' for non-MJX envs; the first
-    # asked for otherwise); the raw ceiling is measured for every setting, at the asked lane
-    # counts and at TDPO's sampling lane count. Sections run in the order asked (cheap ones
-    # first keeps the most of a run cut short by a time limit).
-    label = "ours" if "ours" in solvers else next(iter(solvers))
-    overrides = solvers[label]
-    env = envs.make(name, **overrides)
+    trained = solver_settings(name, settings.train_solvers, env_overrides)
+    # The raw ceiling is measured for every setting, at the asked lane counts and at TDPO's
+    # sampling lane count; TDPO, sweeps and PPO for the train settings. Sections run in the order
+    # asked (cheap ones first keeps the most of a run cut short by a time limit).
+    env = envs.make(name, **next(iter(trained.values())))
     config, _ = for_env(env, **tdpo)
     sampling_lanes = devine.num_rollouts(config, env.action_size)
 
@@ -338,7 +348,7 @@ def _measure_env(
                 )
                 save(result)
 
-    def measure_tdpo() -> None:
+    def measure_tdpo(label: str, overrides: dict[str, Any]) -> None:
         phases = tdpo_phases(name, overrides, tdpo, settings.repeats)
         log(f"tdpo {name} [{label}]: iteration {phases['iteration_s']:.3g} s")
         ceiling = next(
@@ -354,12 +364,12 @@ def _measure_env(
         result["tdpo"].append(phases)
         save(result)
 
-    def measure_sweep() -> None:
+    def measure_sweep(label: str, overrides: dict[str, Any]) -> None:
         if settings.seeds == 1:
             return
         # S seeds are one vmapped iteration; one seed is the plain iteration, timed here
         # again when the tdpo section did not run.
-        one = next((r for r in result["tdpo"] if r["env"] == name), None)
+        one = next((r for r in result["tdpo"] if (r["env"], r["solver"]) == (name, label)), None)
         one = one or tdpo_phases(name, overrides, tdpo, settings.repeats)
         single = {"env": name, "seeds": 1, "iteration_s": one["iteration_s"],
                   "compile_s": one["iteration_compile_s"],
@@ -373,18 +383,21 @@ def _measure_env(
                 r["compile_s"], r["train_env_steps_per_s"]
             )
         result["sweep"] += [{**single, "solver": label}, {**row, "solver": label}]
-        log(f"sweep {name}: {settings.seeds} seeds, iteration {row['iteration_s']:.3g} s")
+        log(f"sweep {name} [{label}]: {settings.seeds} seeds, iteration {row['iteration_s']:.3g} s")
         save(result)
 
-    def measure_ppo() -> None:
+    def measure_ppo(label: str, overrides: dict[str, Any]) -> None:
         horizon = settings.horizon or env.tdpo_defaults["horizon"]
         row = brax_ppo(name, overrides, settings.ppo_lanes, horizon)
         result["ppo"].append({**row, "solver": label})
-        log(f"ppo {name}: {row['env_steps_per_s']:.3g} env steps/s")
+        log(f"ppo {name} [{label}]: {row['env_steps_per_s']:.3g} env steps/s")
         save(result)
 
-    measure = {"raw": measure_raw, "tdpo": measure_tdpo, "sweep": measure_sweep,
-               "ppo": measure_ppo}  # fmt: skip
+    def per_setting(fn: Callable[[str, dict[str, Any]], None]) -> Callable[[], None]:
+        return lambda: [fn(label, overrides) for label, overrides in trained.items()]
+
+    measure = {"raw": measure_raw, "tdpo": per_setting(measure_tdpo),
+               "sweep": per_setting(measure_sweep), "ppo": per_setting(measure_ppo)}  # fmt: skip
     for section in settings.sections:
         measure[section]()
 

@@ -215,9 +215,11 @@ def bench_main(argv: list[str] | None = None) -> None:
     bad = {name: n for name, n in {**bad, "lanes": min(args.lanes, default=0)}.items() if n < 1}
     if bad:
         problems.append(f"counts must be ≥ 1, got {bad}")
-    solvers = [s for s in args.solvers if s not in ("default", "ours")]
-    if solvers or not args.solvers:
-        problems.append(f"--solvers takes 'default' and/or 'ours', got {list(args.solvers)}")
+    from tdpo_jax.bench import SOLVER_LABELS
+
+    for flag, given in (("--solvers", args.solvers), ("--train-solvers", args.train_solvers)):
+        if not given or set(given) - set(SOLVER_LABELS):
+            problems.append(f"{flag} takes {', '.join(SOLVER_LABELS)}, got {list(given)}")
     sections = [s for s in args.sections if s not in ("raw", "tdpo", "sweep", "ppo")]
     if sections or not args.sections:
         problems.append(f"--sections takes raw, tdpo, sweep and/or ppo, got {list(args.sections)}")
