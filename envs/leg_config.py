@@ -59,8 +59,9 @@ class LegConfig:
     # fused physics: Newton iterations per step, each with an exact line search (no early exit);
     # 5 converge from a cold start on every tested contact state (tests/test_leg_fused.py)
     fused_iterations: int = 5
-    # fused physics: an optimisation barrier between Newton iterations (one XLA fusion each)
-    fused_barrier: bool = False
+    # fused physics: "unrolled" writes the Newton iterations out, "scan" loops over one copy
+    # (envs/leg_fused_solver.py `solve`; the choice trades compile time against kernel count)
+    fused_loop: str = "scan"
     # MJX (physics="mjx") solver budget; the "Solver settings" note in envs/leg.py says why.
     solver_iterations: int = 8  # mj opt.iterations (MuJoCo default 100)
     solver_ls_iterations: int = 4  # mj opt.ls_iterations (MuJoCo default 50)
@@ -83,6 +84,8 @@ class LegConfig:
             raise ValueError(
                 f"fused_iterations must be an integer ≥ 1, got {self.fused_iterations!r}"
             )
+        if self.fused_loop not in ("unrolled", "scan"):
+            raise ValueError(f"fused_loop must be 'unrolled' or 'scan', got {self.fused_loop!r}")
         if self.solver_loop not in ("while", "fixed"):
             raise ValueError(f"solver_loop must be 'while' or 'fixed', got {self.solver_loop!r}")
         if self.inner_rate % self.outer_rate:

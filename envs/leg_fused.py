@@ -170,7 +170,7 @@ def forward(
     ctrl: jax.Array,
     qacc_warmstart: jax.Array,
     iterations: int,
-    barrier: bool = False,
+    loop: str = "unrolled",
 ) -> Forward:
     """Kinematics, contacts, smooth dynamics and the constraint solve at (qpos, qvel, ctrl)."""
     v = (qvel[0], qvel[1], qvel[2])
@@ -180,7 +180,7 @@ def forward(
     rows = _friction_rows(fm, v) + contact_rows
     problem = Problem(mass, cholesky_solve(mass, qfrc_smooth), rows)
     warm = (qacc_warmstart[0], qacc_warmstart[1], qacc_warmstart[2])
-    qacc = solve(problem, warm, iterations, barrier)
+    qacc = solve(problem, warm, iterations, loop)
     forces = [-row_slope(row, x) for row, x in zip(rows, residuals(problem, qacc), strict=True)]
     qfrc = qfrc_smooth
     for row, force in zip(rows, forces, strict=True):
@@ -193,9 +193,9 @@ def forward(
 
 
 def step(fm: FusedModel, data: FusedData, ctrl: jax.Array, iterations: int,
-         barrier: bool = False) -> FusedData:  # fmt: skip
+         loop: str = "unrolled") -> FusedData:  # fmt: skip
     """mj_step: the forward pass at data's state, then Euler with implicit joint damping."""
-    f = forward(fm, data.qpos, data.qvel, ctrl, data.qacc, iterations, barrier)
+    f = forward(fm, data.qpos, data.qvel, ctrl, data.qacc, iterations, loop)
     h = fm.timestep
     m00, m01, m02, m11, m12, m22 = f.mass
     damped = (m00 + h * fm.damping[0], m01, m02, m11 + h * fm.damping[1], m12,
@@ -212,11 +212,12 @@ def step(fm: FusedModel, data: FusedData, ctrl: jax.Array, iterations: int,
     )
 
 
-def init_data(fm: FusedModel, qpos: jax.Array, qvel: jax.Array, iterations: int) -> FusedData:
+def init_data(fm: FusedModel, qpos: jax.Array, qvel: jax.Array, iterations: int,
+              loop: str = "unrolled") -> FusedData:  # fmt: skip
     """mj_forward at (qpos, qvel) with zero ctrl and no warm start (what the MJX env's reset
     does with `mjx.forward` on fresh data)."""
     zeros = jnp.zeros_like(qpos)
-    f = forward(fm, qpos, qvel, zeros[:2], zeros, iterations)
+    f = forward(fm, qpos, qvel, zeros[:2], zeros, iterations, loop)
     return FusedData(qpos, qvel, jnp.stack(f.qacc), f.kinematics.site_xz(), f.contact_dist,
                      f.contact_force_z, jnp.zeros((), qpos.dtype))  # fmt: skip
 
@@ -234,17 +235,17 @@ class FusedPhysics:
     def __init__(self, mj_model, config):
         self.model = fused_model(mj_model)
         self.iterations = config.fused_iterations
-        self.barrier = config.fused_barrier
+        self.loop = config.fused_loop
 
     def init(self, qpos: jax.Array, qvel: jax.Array) -> FusedData:
         """mj_forward at (qpos, qvel) [3] each, in the leg's order."""
-        return init_data(self.model, qpos, qvel, self.iterations)
+        return init_data(self.model, qpos, qvel, self.iterations, self.loop)
 
     def step(self, data: FusedData, ctrl: jax.Array, substeps: int) -> FusedData:
         ctrl = ctrl.astype(data.qpos.dtype)
 
         def one(d: FusedData) -> FusedData:
-            return step(self.model, d, ctrl, self.iterations, self.barrier)
+            return step(self.model, d, ctrl, self.iterations, self.loop)
 
         if substeps == 1:
             return one(data)

@@ -177,29 +177,18 @@ def newton_iteration(problem: Problem, qacc: tuple) -> tuple:
     return tuple(a + alpha * s for a, s in zip(qacc, search, strict=True))
 
 
-def _barrier(tree):
-    """An optimisation barrier over the arrays of `tree`; Python numbers (the rows' structural
-    zeros, ones and limits) stay Python numbers."""
-    leaves, treedef = jax.tree.flatten(tree)
-    arrays = [i for i, leaf in enumerate(leaves) if isinstance(leaf, jax.Array)]
-    held = jax.lax.optimization_barrier([leaves[i] for i in arrays])
-    for i, leaf in zip(arrays, held, strict=True):
-        leaves[i] = leaf
-    return jax.tree.unflatten(treedef, leaves)
-
-
-def solve(problem: Problem, qacc_warmstart: tuple, iterations: int, barrier: bool) -> tuple:
+def solve(problem: Problem, qacc_warmstart: tuple, iterations: int, loop: str) -> tuple:
     """The constrained acceleration: MJX's warm start (the better of the previous solve's qacc
     and qacc_smooth), then `iterations` Newton iterations.
 
-    `barrier` puts an optimisation barrier between iterations: XLA then compiles each iteration
-    as its own fusion instead of one ever larger one (bounding compile time, at the cost of
-    materialising 3 numbers per lane between kernels)."""
+    `loop` "unrolled" writes every iteration out (straight-line code, one fusion region), "scan"
+    runs them in a `lax.fori_loop` of static trip count (one copy of the iteration to compile,
+    and a few kernels per iteration on a GPU)."""
     warm_better = total_cost(problem, qacc_warmstart) < total_cost(problem, problem.qacc_smooth)
     qacc = tuple(jnp.where(warm_better, w, s)
                  for w, s in zip(qacc_warmstart, problem.qacc_smooth, strict=True))  # fmt: skip
-    for _ in range(iterations):
-        if barrier:
-            qacc, problem = _barrier((qacc, problem))
-        qacc = newton_iteration(problem, qacc)
-    return qacc
+    if loop == "unrolled":
+        for _ in range(iterations):
+            qacc = newton_iteration(problem, qacc)
+        return qacc
+    return jax.lax.fori_loop(0, iterations, lambda _, a: newton_iteration(problem, a), qacc)

@@ -6,7 +6,7 @@ step is kernel launches and host round trips, not arithmetic. This probe times, 
 count and MJX solver budget, a jitted `lax.scan` of
   * `physics`: the physics step alone (fixed ctrl): `mjx.step` per MJX solver budget
     (`--solvers iterations/ls_iterations`), or the fused physics per variant
-    (`--fused iterations:barrier`, e.g. 5:0 = 5 Newton iterations, no optimisation barrier), and
+    (`--fused iterations:loop`, e.g. 5:scan = 5 Newton iterations in a fori_loop), and
   * `env`: the whole `leg` env step under the greedy policy (what TDPO's rollouts run),
 from landed states (`--settle-steps` untimed steps first, in whole scans of `--steps`), so the
 contact solver is exercised. (The env scan compiles during the settle steps: its compile_s is ~0.)
@@ -15,7 +15,7 @@ which lets XLA capture the scan and solver loops as CUDA graphs); the JSON recor
 
 Usage:
   python experiments/latency_probe.py --lanes 216 504 4096 --solvers 8/4 6/3 --json probe.json
-  python experiments/latency_probe.py --lanes 504 --solvers --fused 5:0 5:1 3:1 --json fused.json
+  python experiments/latency_probe.py --lanes 504 --solvers --fused 5:unrolled 5:scan --json f.json
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ def main() -> None:
     parser.add_argument("--solvers", nargs="*", default=["8/4"],
                         help="MJX iterations/ls_iterations")  # fmt: skip
     parser.add_argument("--fused", nargs="*", default=[],
-                        help="fused physics variants iterations:barrier (0 or 1)")  # fmt: skip
+                        help="fused variants iterations:loop (unrolled or scan)")  # fmt: skip
     parser.add_argument(
         "--loops",
         nargs="+",
@@ -110,11 +110,11 @@ def main() -> None:
                 "solver_ls_iterations": ls_iterations, "solver_loop": loop}))  # fmt: skip
     for text in args.fused:
         try:
-            iterations, barrier = (int(x) for x in text.split(":"))
+            iterations, loop = text.split(":")
+            options = {"physics": "fused", "fused_iterations": int(iterations), "fused_loop": loop}
         except ValueError:
-            parser.error(f"--fused takes iterations:barrier like 5:0, got {text!r}")
-        settings.append((f"fused {text}", {"physics": "fused", "fused_iterations": iterations,
-                                           "fused_barrier": bool(barrier)}))  # fmt: skip
+            parser.error(f"--fused takes iterations:loop like 5:unrolled, got {text!r}")
+        settings.append((f"fused {text}", options))
     device = jax.devices()[0]
     result = {"device": f"{device.platform}:{device.device_kind}", "jax": jax.__version__,
               "xla_flags": os.environ.get("XLA_FLAGS", ""), "rows": []}  # fmt: skip

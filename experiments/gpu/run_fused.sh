@@ -5,7 +5,7 @@
 #      and the fused physics; one reference TDPO iteration (252 pairs, 216 line-search rollouts,
 #      T = 8000) with the fused physics and with MJX;
 #   2. the latency probe (physics alone vs the env step) for fused variants (Newton
-#      iterations : optimisation barrier), in the time the call has left.
+#      iterations : loop form), in the time the call has left.
 # Carry the wheels of experiments/gpu/wheels.txt in .whl (download command in run_bench.sh).
 # Every step writes its JSON as it goes; everything lands in $OUT.
 set -o pipefail
@@ -27,7 +27,7 @@ timeout "${BENCH_LIMIT:-430}" python3 -m tdpo_jax.bench --envs leg --lanes 504 4
   --sections raw tdpo ${BENCH_OPTIONS:-} --json "$OUT/bench_leg.json" 2>&1 | quiet \
   | tee "$OUT/bench_leg.log"
 P="experiments/latency_probe.py --lanes 504 --steps 400 --settle-steps 1600 --repeats 3"
-for variant in ${FUSED_VARIANTS:-5:1 5:0}; do
+for variant in ${FUSED_VARIANTS:-5:unrolled 3:scan}; do
   left=$(( ${CALL_LIMIT:-570} - SECONDS ))
   [ "$left" -gt 30 ] || break
   timeout "$left" python3 $P --solvers --fused "$variant" \
