@@ -57,8 +57,8 @@ class LegConfig:
     physics: str = "fused"
     ground_contact: str = "compliant"  # reference: ground_contact_type (compliant_v2)
     # fused physics: Newton iterations per step, each with an exact line search (no early exit);
-    # 5 converge from a cold start on every tested contact state (tests/test_leg_fused.py)
-    fused_iterations: int = 5
+    # 6 converge from a cold start on all of 10,000 random contact states (5 miss 8 of them)
+    fused_iterations: int = 6
     # fused physics: "unrolled" writes the Newton iterations out, "scan" loops over one copy
     # (envs/leg_fused_solver.py `solve`; the choice trades compile time against kernel count)
     fused_loop: str = "scan"
