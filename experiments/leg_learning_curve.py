@@ -1,0 +1,78 @@
+"""A leg run's normalised payoff against counted steps, beside the reference run's curve.
+
+The reference run's curve (REFERENCE_TDPO.md §8, read off its TensorBoard SVGs; smoothed, with the
+raw value in brackets where it was given): −72.3 at 0.04 G counted steps, −68.3 (−65.2) at 1 G,
+−48 (−16) at 2 G, −11.8 at 5 G, −11.8 (−13.3) at 10 G, −9.4 at 15 G, −8.1 (−9.0) at 20 G, −7.6
+at 25 G, −7.3 at 30 G, −7.08 (−7.2) at 40 G. Counted steps are base-trajectory steps only
+(252 × 8000 per iteration), the reference's x-axis.
+
+    python experiments/leg_learning_curve.py experiments/results/leg_fused_h200/train \
+        --out experiments/results/leg_fused_h200/learning_curve_vs_reference.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+# (counted steps, smoothed, raw or None)
+REFERENCE = [
+    (0.04e9, -72.3, None), (1e9, -68.3, -65.2), (2e9, -48.0, -16.0), (5e9, -11.8, None),
+    (10e9, -11.8, -13.3), (15e9, -9.4, None), (20e9, -8.1, -9.0), (25e9, -7.6, None),
+    (30e9, -7.3, None), (40e9, -7.08, -7.2),
+]  # fmt: skip
+
+
+def smooth(values: np.ndarray, weight: float = 0.9) -> np.ndarray:
+    """TensorBoard's exponential moving average (its default smoothing slider is 0.6-0.9)."""
+    out, last = np.empty_like(values), values[0]
+    for i, v in enumerate(values):
+        last = weight * last + (1 - weight) * v
+        out[i] = last
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", type=Path, help="a run directory with metrics.jsonl")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--title", default="TDPO on the 4 kHz leg, from scratch")
+    args = parser.parse_args()
+    rows = [json.loads(line) for line in (args.run_dir / "metrics.jsonl").read_text().splitlines()]
+    steps = np.array([r["counted_steps"] for r in rows], float)
+    payoff = np.array([r["normalized_payoff"] for r in rows])
+    fig, (full, zoom) = plt.subplots(1, 2, figsize=(12, 4.5))
+    for ax in (full, zoom):
+        ax.plot(steps / 1e9, payoff, color="tab:blue", alpha=0.35, lw=0.8, label="ours (raw)")
+        ax.plot(steps / 1e9, smooth(payoff), color="tab:blue", lw=2, label="ours (EMA 0.9)")
+        ref_x = np.array([p[0] for p in REFERENCE]) / 1e9
+        ax.plot(ref_x, [p[1] for p in REFERENCE], "o-", color="tab:orange",
+                label="reference (smoothed)")  # fmt: skip
+        raw = [(p[0] / 1e9, p[2]) for p in REFERENCE if p[2] is not None]
+        ax.plot(*zip(*raw, strict=True), "s", color="tab:red", mfc="none",
+                label="reference (raw)")  # fmt: skip
+        ax.set_xlabel("counted steps (G): base-trajectory steps, 252 × 8000 per iteration")
+        ax.set_ylabel("normalised discounted payoff")
+        ax.grid(alpha=0.3)
+    full.set_xscale("log")
+    full.set_title("whole reference run (log scale)")
+    zoom.set_xlim(0, max(2.2, steps[-1] / 1e9 * 1.1))
+    zoom.set_title(f"first {steps[-1] / 1e9:.2f} G: {len(rows)} iterations")
+    zoom.legend(loc="lower right")
+    fig.suptitle(args.title)
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=120)
+    print(f"{len(rows)} iterations, {steps[-1]:.3g} counted steps: payoff {payoff[0]:.2f} → "
+          f"{payoff[-1]:.2f} (best {payoff.max():.2f}, EMA {smooth(payoff)[-1]:.2f}); "
+          f"figure {args.out}")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
