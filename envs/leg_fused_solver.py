@@ -155,12 +155,14 @@ def _exact_line_search(problem: Problem, qacc: tuple, search: tuple, xs: list) -
     lo = jnp.zeros_like(g1)  # the last kink (or 0) where the derivative is still ≤ 0
     for kink in kinks:
         lo = jnp.where((kink > lo) & (derivative(kink) <= 0), kink, lo)
-    hi = lo + 1.0  # the next kink; past the last one the derivative is linear, any point will do
+    hi = jnp.full_like(lo, jnp.inf)  # the next kink after lo, if any
     for kink in kinks:
         hi = jnp.where((kink > lo) & (kink < hi), kink, hi)
-    d_lo, d_hi = derivative(lo), derivative(hi)
-    rise = d_hi - d_lo  # linear on [lo, hi]: its root is exact
-    root = lo - d_lo * (hi - lo) / jnp.where(rise > 0, rise, 1.0)
+    # the derivative is linear on [lo, hi] (on [lo, ∞) past the last kink: probe at lo + 1)
+    probe = jnp.where(jnp.isfinite(hi), hi, lo + 1.0)
+    d_lo = derivative(lo)
+    rise = derivative(probe) - d_lo
+    root = lo - d_lo * (probe - lo) / jnp.where(rise > 0, rise, 1.0)
     return jnp.clip(jnp.where((rise > 0) & (d_lo < 0), root, lo), lo, hi)
 
 
