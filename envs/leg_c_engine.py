@@ -1,9 +1,9 @@
-"""MuJoCo's C engine as the reference for the leg's MJX physics (same MjModel, same controls).
+"""MuJoCo's C engine as the reference for the leg's physics backends (same MjModel, same controls).
 
-`mujoco.mj_step` and `mjx.step` run the model of `leg_physics.load_mj_model` from the same
-(qpos, qvel) under the same ctrl sequence; comparing the trajectories checks the MJX port and the
-solver budget (tests/test_leg_c_engine.py, experiments/validate_leg.py, experiments/bench_env.py).
-Host-side numpy, float64.
+`mujoco.mj_step` and a backend's step (`mjx.step`, or the fused physics) run the model of
+`leg_physics.load_mj_model` from the same (qpos, qvel) under the same ctrl sequence; comparing the
+trajectories checks the port and the solver budget (tests/test_leg_c_engine.py,
+experiments/validate_leg.py, experiments/bench_env.py). Host-side numpy, float64.
 """
 
 from __future__ import annotations
@@ -71,14 +71,26 @@ def mjx_trajectory(
     sys = mjx.put_model(model, impl="jax")
     data = mjx.make_data(sys)
     data = mjx.forward(sys, data.replace(qpos=jnp.asarray(qpos), qvel=jnp.asarray(qvel)))
+    return _scan_trajectory(lambda d, c: mjx_step(sys, d.replace(ctrl=c)), data, ctrls)
 
+
+def backend_trajectory(
+    physics, qpos: np.ndarray, qvel: np.ndarray, ctrls: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The same as `c_engine_trajectory` through a leg physics backend (`env.physics`: MJX or
+    the fused physics), whose qpos order (slider, hip, knee) is the model's."""
+    data = physics.init(jnp.asarray(qpos), jnp.asarray(qvel))
+    return _scan_trajectory(lambda d, c: physics.step(d, c, 1), data, ctrls)
+
+
+def _scan_trajectory(step, data, ctrls: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     @jax.jit
-    def run(data: mjx.Data, ctrls: jax.Array) -> tuple[jax.Array, jax.Array]:
-        def step(d: mjx.Data, ctrl: jax.Array) -> tuple[mjx.Data, tuple]:
-            d = mjx_step(sys, d.replace(ctrl=ctrl))
+    def run(data, ctrls: jax.Array) -> tuple[jax.Array, jax.Array]:
+        def body(d, ctrl: jax.Array) -> tuple:
+            d = step(d, ctrl)
             return d, (d.qpos, d.qvel)
 
-        return jax.lax.scan(step, data, ctrls)[1]
+        return jax.lax.scan(body, data, ctrls)[1]
 
     qposes, qvels = run(data, jnp.asarray(ctrls))
     first = lambda x0, xs: np.concatenate([np.asarray(x0)[None], np.asarray(xs)])  # noqa: E731
@@ -95,19 +107,18 @@ def c_engine_reference(model: mujoco.MjModel) -> mujoco.MjModel:
     return reference
 
 
-def max_deviation(
-    model: mujoco.MjModel, steps: int, seed: int = 0, solver_loop: str = "while"
-) -> dict[str, float]:
-    """Max |Δqpos|, |Δqvel| of MJX on `model` against the C engine over the drop trajectory.
+def max_deviation(env, steps: int, seed: int = 0) -> dict[str, float]:
+    """Max |Δqpos|, |Δqvel| of the leg env's physics backend against the C engine over the drop.
 
     The C engine always runs MuJoCo's default, converged solver budget (100 iterations, 50
-    line-search iterations, tolerance 1e-8: what the reference ran), whatever `model` sets, so
-    the number measures what a reduced MJX budget costs.
+    line-search iterations, tolerance 1e-8: what the reference ran), whatever the env's model
+    sets, so the number measures what a reduced budget (MJX's, or the fused solver's) costs.
     """
+    model = env.mj_model
     qpos, qvel = np.array(DROP_QPOS), np.zeros(3)
     ctrls = drop_torques(steps, model.opt.timestep, seed)
     c_qpos, c_qvel, ncon = c_engine_trajectory(c_engine_reference(model), qpos, qvel, ctrls)
-    j_qpos, j_qvel = mjx_trajectory(model, qpos, qvel, ctrls, solver_loop)
+    j_qpos, j_qvel = backend_trajectory(env.physics, qpos, qvel, ctrls)
     return {
         "max_abs_qpos": float(np.max(np.abs(j_qpos - c_qpos))),
         "max_abs_qvel": float(np.max(np.abs(j_qvel - c_qvel))),

@@ -46,6 +46,7 @@ def make_env(name: str, setting: tuple):
     iterations, ls_iterations, tolerance = setting
     return envs.make(
         name,
+        physics="mjx",
         solver_iterations=iterations,
         solver_ls_iterations=ls_iterations,
         solver_tolerance=tolerance,
@@ -118,11 +119,12 @@ def agreement(setting: tuple, steps: int) -> dict:
     with jax.enable_x64(True):
         env = envs.make(
             "leg",
+            physics="mjx",
             solver_iterations=iterations,
             solver_ls_iterations=ls_iterations,
             solver_tolerance=tolerance,
         )
-        devs = [max_deviation(env.mj_model, steps, seed) for seed in (0, 1)]
+        devs = [max_deviation(env, steps, seed) for seed in (0, 1)]
     return {
         "agreement_steps": steps,
         "max_abs_qpos": max(d["max_abs_qpos"] for d in devs),

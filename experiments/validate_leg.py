@@ -48,9 +48,10 @@ TABLE = [
 JOINTS = ("slider z (m)", "θ hip (rad)", "θ knee (rad)")
 
 
-def mjx_vs_c(out: Path, steps: int = 8000) -> dict:
+def physics_vs_c(out: Path, physics: str, steps: int = 8000) -> dict:
+    """The env's physics backend (`physics`: "mjx" or "fused") against the C engine, two drops."""
     with jax.enable_x64(True):
-        env = envs.make("leg")
+        env = envs.make("leg", physics=physics)
         model, ref = env.mj_model, ce.c_engine_reference(env.mj_model)
         results, fig = {}, plt.figure(figsize=(13, 7))
         axes = fig.subplots(2, 3)
@@ -59,7 +60,7 @@ def mjx_vs_c(out: Path, steps: int = 8000) -> dict:
             qpos0, qvel0 = np.array(ce.DROP_QPOS), np.zeros(3)
             ctrls = ce.drop_torques(steps, model.opt.timestep, seed)
             c_qpos, c_qvel, ncon = ce.c_engine_trajectory(ref, qpos0, qvel0, ctrls)
-            j_qpos, j_qvel = ce.mjx_trajectory(model, qpos0, qvel0, ctrls)
+            j_qpos, j_qvel = ce.backend_trajectory(env.physics, qpos0, qvel0, ctrls)
             dq, dv = np.abs(j_qpos - c_qpos).max(1), np.abs(j_qvel - c_qvel).max(1)
             results[f"seed{seed}"] = {
                 "first_contact_step": int(np.argmax(ncon > 0)),
@@ -71,7 +72,7 @@ def mjx_vs_c(out: Path, steps: int = 8000) -> dict:
                 axes[0, j].plot(
                     time, c_qpos[:, j], lw=2.5, alpha=0.5, label=f"C engine, seed {seed}"
                 )
-                axes[0, j].plot(time, j_qpos[:, j], "--", lw=1, label=f"MJX, seed {seed}")
+                axes[0, j].plot(time, j_qpos[:, j], "--", lw=1, label=f"{physics}, seed {seed}")
                 axes[0, j].set_ylabel(JOINTS[j])
             axes[1, 0].semilogy(time, np.maximum(dq, 1e-17), label=f"max |Δqpos|, seed {seed}")
             axes[1, 1].semilogy(time, np.maximum(dv, 1e-17), label=f"max |Δqvel|, seed {seed}")
@@ -82,12 +83,16 @@ def mjx_vs_c(out: Path, steps: int = 8000) -> dict:
             ax.legend(fontsize=7)
             ax.grid(alpha=0.3)
         opt = model.opt
-        fig.suptitle(f"MJX (iterations {opt.iterations}, ls {opt.ls_iterations}, tol "
-                     f"{opt.tolerance:g}) vs MuJoCo C engine (100/50/1e-8), float64")  # fmt: skip
+        if physics == "mjx":
+            results["solver"] = [int(opt.iterations), int(opt.ls_iterations), float(opt.tolerance)]
+            budget = f"iterations {opt.iterations}, ls {opt.ls_iterations}, tol {opt.tolerance:g}"
+        else:
+            results["fused_iterations"] = env.config.fused_iterations
+            budget = f"{env.config.fused_iterations} exact Newton iterations"
+        fig.suptitle(f"{physics} ({budget}) vs MuJoCo C engine (100/50/1e-8), float64")
         fig.tight_layout()
-        fig.savefig(out / "leg_mjx_vs_c.png", dpi=100)
+        fig.savefig(out / f"leg_{physics}_vs_c.png", dpi=100)
         plt.close(fig)
-        results["solver"] = [int(opt.iterations), int(opt.ls_iterations), float(opt.tolerance)]
         return results
 
 
@@ -167,13 +172,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=16, help="initial states per agent")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
-    parser.add_argument("--skip", nargs="*", default=[], choices=["c_engine", "motor", "agents"])
+    parser.add_argument("--skip", nargs="*", default=[],
+                        choices=["c_engine", "c_engine_fused", "motor", "agents"])  # fmt: skip
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "validate_leg.json"
     results = json.loads(path.read_text()) if path.exists() else {}
     for name, run in (("motor", lambda: motor_check(args.out)),
-                      ("c_engine", lambda: mjx_vs_c(args.out)),
+                      ("c_engine", lambda: physics_vs_c(args.out, "mjx")),
+                      ("c_engine_fused", lambda: physics_vs_c(args.out, "fused")),
                       ("agents", lambda: reference_agents(args.out, args.episodes))):  # fmt: skip
         if name not in args.skip:
             results[name] = run()

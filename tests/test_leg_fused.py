@@ -145,11 +145,11 @@ def test_the_line_search_is_exact(x64):
 
         def cost(t, problem=problem, qacc=qacc, search=search):
             moved = tuple(q + t * s for q, s in zip(qacc, search, strict=True))
-            return float(total_cost(problem, moved))
+            return total_cost(problem, moved)
 
-        grid = np.linspace(0.0, max(3 * alpha, 1.0), 2001)
-        best = min(cost(t) for t in grid)
-        assert cost(alpha) <= best + 1e-12 * (1 + abs(best))
+        grid = jnp.linspace(0.0, max(3 * alpha, 1.0), 2001)
+        best = float(jnp.min(jax.jit(jax.vmap(cost))(grid)))
+        assert float(cost(alpha)) <= best + 1e-12 * (1 + abs(best))
 
 
 def test_a_model_the_closed_form_does_not_describe_is_refused():

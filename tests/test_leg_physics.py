@@ -1,40 +1,40 @@
-"""Physics sanity of the leg's MJX model (ENV_LEG.md §6.1): free fall, impact, rest, ground force.
+"""Physics sanity of the leg (ENV_LEG.md §6.1), on both backends: free fall, impact, rest, force.
 
-One float64 MJX run of 2 s (8000 steps) under zero joint torque from two drops, recorded once:
-a straight leg (θ_hip = −90°, θ_knee = 0), which lands on its foot and stands, and a bent one,
-which collapses at impact. The links' centres of mass lie on the joint axes (§6.1), so gravity
-exerts no joint torque and the joints stay (nearly) still until the foot touches the ground.
+One float64 run of 2 s (8000 steps) under zero joint torque from two drops, recorded once per
+physics backend (MJX and the fused physics): a straight leg (θ_hip = −90°, θ_knee = 0), which
+lands on its foot and stands, and a bent one, which collapses at impact. The links' centres of
+mass lie on the joint axes (§6.1), so gravity exerts no joint torque and the joints stay (nearly)
+still until the foot touches the ground.
 """
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from mujoco import mjx
 
 from tdpo_jax import envs
-from tdpo_jax.envs import leg_physics as physics
 
 G, STEPS, DT = 9.81, 8000, 2.5e-4
 STRAIGHT, BENT = (0.4, -np.pi / 2, 0.0), (0.4, -np.pi / 2 + 0.4, -1.0)
 SLIDER_FRICTIONLOSS, SLIDER_DAMPING = 0.55, 0.55  # spec §6.1, joint `slider`
 
 
-@pytest.fixture(scope="module")
-def drop():
+@pytest.fixture(scope="module", params=["mjx", "fused"])
+def drop(request):
     """(env, recording): per step qpos, qvel, summed ground force, contact flag, site heights."""
     with jax.enable_x64(True):
-        env = envs.make("leg")
-        sys, ids = env.sys, env.ids
+        env = envs.make("leg", physics=request.param)
+        phys = env.physics
 
         def run(qpos):
-            data = mjx.forward(sys, mjx.make_data(sys).replace(qpos=qpos))
+            data = phys.init(qpos, jnp.zeros(3))
 
             def step(d, _):
-                d = mjx.step(sys, d)  # ctrl = 0; d's kinematics and contacts are of its start
-                force = jnp.sum(physics.contact_force_z(sys, d, ids.ncon))
-                sites = d.site_xpos[jnp.array([ids.site_hip, ids.site_foot]), 2]
-                contact = jnp.any(physics.contact_active(d))
+                d = phys.step(d, jnp.zeros(2), 1)  # d's kinematics and contacts are of its start
+                force = jnp.sum(phys.contact_force_z(d))
+                pos = phys.positions(d)
+                sites = jnp.stack([pos["hip_z"], pos["foot_z"]])
+                contact = jnp.any(phys.contact_active(d))
                 return d, (d.qpos, d.qvel, force, contact, sites)
 
             return jax.lax.scan(step, data, None, length=STEPS)[1]

@@ -30,10 +30,11 @@ BANDS = {
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("physics", ["fused", "mjx"])
 @pytest.mark.parametrize("agent", sorted(BANDS))
-def test_reference_agent_payoff_is_in_the_logged_band(agent):
+def test_reference_agent_payoff_is_in_the_logged_band(agent, physics):
     path = AGENTS / f"{agent}.npz"
-    env = envs.make("leg")
+    env = envs.make("leg", physics=physics)
     defaults = env.tdpo_defaults
     stats = evaluate_policy(env, load_policy(path, jnp.float32), jax.random.PRNGKey(0), EPISODES,
                             defaults["horizon"], defaults["discount"])  # fmt: skip

@@ -1,4 +1,6 @@
-"""LegConfig.solver_loop = "fixed" (envs/leg_solver.py) inside the leg env.
+"""The solver options inside the leg env: MJX's `solver_loop` and the fused physics' loop form.
+
+LegConfig.solver_loop = "fixed" (envs/leg_solver.py, MJX only):
 
 The fixed loop runs every Newton iteration of the budget whatever `solver_tolerance` says, so with
 a loose tolerance it must still land where the early-exit loop lands at the tight default, while
@@ -17,6 +19,7 @@ from tdpo_jax import envs
 
 
 def _qpos_trajectory(**overrides) -> np.ndarray:
+    overrides = {"physics": "mjx", **overrides}
     env = envs.make("leg", pos_slider_init=(0.25, 0.25), **overrides)  # foot on the ground
 
     def step(state, _):
@@ -35,6 +38,22 @@ def test_the_fixed_loop_runs_the_whole_budget_in_the_env(x64):
     assert np.max(np.abs(while_loose - tight)) > 1e-7  # the early exit does change the result
 
 
+def test_the_fused_loop_forms_agree_and_the_iterations_matter(x64):
+    # the fused solver's Newton iterations in a fori_loop or written out are the same arithmetic;
+    # a single iteration is not (so the comparison could fail), and MJX agrees with both
+    scan = _qpos_trajectory(physics="fused", fused_loop="scan")
+    unrolled = _qpos_trajectory(physics="fused", fused_loop="unrolled")
+    starved = _qpos_trajectory(physics="fused", fused_iterations=1)
+    mjx = _qpos_trajectory(solver_loop="while")
+    assert np.max(np.abs(scan - unrolled)) < 1e-12
+    assert np.max(np.abs(scan - mjx)) < 1e-9
+    assert np.max(np.abs(starved - scan)) > 1e-7
+
+
 def test_a_bad_solver_loop_is_named():
     with pytest.raises(ValueError, match="solver_loop must be 'while' or 'fixed', got 'fast'"):
         envs.make("leg", solver_loop="fast")
+    with pytest.raises(ValueError, match="fused_loop must be 'unrolled' or 'scan', got 'fast'"):
+        envs.make("leg", fused_loop="fast")
+    with pytest.raises(ValueError, match="physics must be 'fused' or 'mjx', got 'warp'"):
+        envs.make("leg", physics="warp")

@@ -31,11 +31,12 @@ def commands(impulse: bool) -> np.ndarray:
     return c
 
 
-@pytest.fixture(scope="module")
-def rec():
-    """Recorded episode: reset state and [2, STEPS] stacked states (without / with impulse)."""
+@pytest.fixture(scope="module", params=["fused", "mjx"])
+def rec(request):
+    """Recorded episode: reset state and [2, STEPS] stacked states (without / with impulse), for
+    each physics backend (the timing is the env's, so both must give the same)."""
     with jax.enable_x64(True):
-        env = envs.make("leg", episode_time=STEPS / 4000)
+        env = envs.make("leg", episode_time=STEPS / 4000, physics=request.param)
 
         def run(key, cmds):
             def step(s, c):
