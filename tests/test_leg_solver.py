@@ -38,16 +38,16 @@ def test_the_fixed_loop_runs_the_whole_budget_in_the_env(x64):
     assert np.max(np.abs(while_loose - tight)) > 1e-7  # the early exit does change the result
 
 
-def test_the_fused_loop_forms_agree_and_the_iterations_matter(x64):
-    # the fused solver's Newton iterations in a fori_loop or written out are the same arithmetic;
-    # a single iteration is not (so the comparison could fail), and MJX agrees with both
+def test_the_fused_loop_forms_agree_with_each_other_and_mjx(x64):
+    # the fused solver's Newton iterations in a fori_loop or written out are the same arithmetic
+    # (standing still on the ground, warm-started: here even 1 iteration is exact, so that the
+    # iteration count matters is checked along the C-engine drops, test_leg_c_engine.py)
+    assert envs.make("leg", fused_loop="unrolled").physics.loop == "unrolled"  # it is wired
     scan = _qpos_trajectory(physics="fused", fused_loop="scan")
     unrolled = _qpos_trajectory(physics="fused", fused_loop="unrolled")
-    starved = _qpos_trajectory(physics="fused", fused_iterations=1)
     mjx = _qpos_trajectory(solver_loop="while")
     assert np.max(np.abs(scan - unrolled)) < 1e-12
     assert np.max(np.abs(scan - mjx)) < 1e-9
-    assert np.max(np.abs(starved - scan)) > 1e-7
 
 
 def test_a_bad_solver_loop_is_named():
