@@ -2,7 +2,8 @@
 
 Entries point at their class lazily ("module:Class"), so listing names never imports MuJoCo.
 A registered name is a class plus the config fields that make it that variant; user overrides
-are applied on top and validated against the class's `default_config()`.
+are applied on top and validated against the class's `default_config()`. Every name is also
+registered with Brax's registry as "tdpo_jax/<name>" (`brax_registry`).
 """
 
 from __future__ import annotations
@@ -13,14 +14,17 @@ from typing import Any
 from brax.envs.base import Env
 
 from tdpo_jax.envs.base import override_config
+from tdpo_jax.envs.brax_registry import register_with_brax
 
 _REGISTRY: dict[str, tuple[str, dict[str, Any]]] = {}
 
 
 def register(name: str, target: str, **variant: Any) -> None:
-    """Registers `name` as the class at `target` ("module:Class") with config fields `variant`."""
+    """Registers `name` as the class at `target` ("module:Class") with config fields `variant`,
+    here and in Brax's registry as "tdpo_jax/<name>"."""
     if name in _REGISTRY:
         raise ValueError(f"environment {name!r} is already registered")
+    register_with_brax(name, make)
     _REGISTRY[name] = (target, variant)
 
 
