@@ -21,7 +21,7 @@ import numpy as np
 import tyro
 from brax.envs.base import Env
 
-from tdpo_jax.policy import Params, load_policy, policy_shapes
+from tdpo_jax.policy import Params, check_policy_fits, load_policy
 from tdpo_jax.rollout import RolloutResult, record_trajectory, rollout
 
 
@@ -199,12 +199,7 @@ def _run(args: EvaluateArgs) -> dict[str, Any]:
         raise FileNotFoundError(f"policy file {str(args.policy)!r} does not exist")
     env = envs.make(args.env, **parse_env_options(args.env_option))
     params = load_policy(args.policy)
-    obs_size, action_size, _ = policy_shapes(params)
-    if (obs_size, action_size) != (env.observation_size, env.action_size):
-        raise ValueError(
-            f"policy maps {obs_size} → {action_size} but {args.env} has observation size "
-            f"{env.observation_size} and action size {env.action_size}"
-        )
+    check_policy_fits(params, env.observation_size, env.action_size, args.env)
     defaults = getattr(env, "tdpo_defaults", {})
     horizon = args.horizon or defaults.get("horizon")
     discount = args.discount if args.discount is not None else defaults.get("discount")

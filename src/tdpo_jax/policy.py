@@ -75,6 +75,17 @@ def policy_shapes(params: Params) -> tuple[int, int, tuple[int, ...]]:
     return obs_size, params[names[-1]]["weight"].shape[0], hidden
 
 
+def check_policy_fits(params: Params, observation_size: int, action_size: int, env: str) -> None:
+    """Raises a ValueError naming both shapes unless the policy maps `env`'s observations to
+    its actions."""
+    obs_size, act_size, _ = policy_shapes(params)
+    if (obs_size, act_size) != (observation_size, action_size):
+        raise ValueError(
+            f"policy maps {obs_size} → {act_size} but {env} has observation size "
+            f"{observation_size} and action size {action_size}"
+        )
+
+
 def save_policy(path: str | Path, params: Params) -> None:
     """Saves a policy as a flat .npz with the reference's keys (`fc1.weight`, …)."""
     flat = {

@@ -7,7 +7,8 @@ and the scan carries only the env state, running discounted sums and the window'
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -131,18 +132,26 @@ def rollout(
 
 
 def record_trajectory(
-    env: Env, params: Params, reset_key: jax.Array, horizon: int
-) -> tuple[State, jax.Array]:
+    env: Env,
+    params: Params,
+    reset_key: jax.Array,
+    horizon: int,
+    keep: Callable[[State], Any] | None = None,
+) -> tuple[Any, jax.Array]:
     """Greedy rollout that keeps every state and action (O(T) memory: for evaluation plots).
 
-    Returns:
-      (states stacked over [T], actions [T, act]); states[t] is the state after action t.
-    """
+    `keep(state)` picks what is kept of each state (default: all of it); a few fields keep an
+    8000-step leg episode small.
 
-    def step(state: State, _: None) -> tuple[State, tuple[State, jax.Array]]:
+    Returns:
+      (kept states stacked over [T], actions [T, act]); states[t] is the state after action t.
+    """
+    keep = keep or (lambda state: state)
+
+    def step(state: State, _: None) -> tuple[State, tuple[Any, jax.Array]]:
         action = apply_policy(params, state.obs)
         next_state = env.step(state, action)
-        return next_state, (next_state, action)
+        return next_state, (keep(next_state), action)
 
     _, (states, actions) = jax.lax.scan(step, env.reset(reset_key), None, length=horizon)
     return states, actions

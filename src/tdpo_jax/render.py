@@ -1,0 +1,272 @@
+"""See a policy act: `python -m tdpo_jax.render --env leg --policy F --out leg.mp4 --strip s.png`.
+
+The leg is dropped from 0.7 m in the reference's fixed posture (the initial state of its "easy"
+builds, bench/trainer.py:250-262: θ_hip = −50°, θ_knee = −100°, at rest) and the policy catches
+it, as the paper's hardware figure shows. One greedy episode is recorded (`record_episode`),
+subsampled to the video's frame rate and drawn either
+
+* by matplotlib (`tdpo_jax.drawing`, the default): a planar drawing of the rail, slider, thigh,
+  shank, ground and ground force, from the recorded signals only, on any machine; or
+* by MuJoCo's own renderer (`--renderer mujoco`, the leg only): `mujoco.Renderer` on the env's
+  MjModel, which needs an OpenGL backend: `MUJOCO_GL=egl` on a GPU machine (or `osmesa`).
+
+The pendulum envs are drawn too (a rod on its pivot). Frames and files: `tdpo_jax.video`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from pathlib import Path
+from typing import Any, Literal
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import tyro
+from brax.envs.base import Env
+
+from tdpo_jax.drawing import Episode, leg_geometry, leg_points
+from tdpo_jax.policy import Params, check_policy_fits, load_policy
+from tdpo_jax.rollout import record_trajectory
+from tdpo_jax.video import (
+    VIDEO_SUFFIXES,
+    drawn_frames,
+    frame_indices,
+    mujoco_frames,
+    save_strip,
+    strip_times,
+    write_video,
+)
+
+# What the leg's drawing reads of envs/leg.py's PHYSICS_METRICS (knee_z, foot_x, foot_z check
+# the drawing's kinematics, and give the strip its foot trace).
+LEG_SIGNALS = ("hip_z", "theta_hip", "theta_knee", "ground_force", "knee_z", "foot_x", "foot_z")
+DROP_HEIGHT = 0.7  # m, hip height of the drop
+DROP_THETA_HIP, DROP_THETA_KNEE = -0.8726, -1.7453  # rad, the reference's fixed posture
+# Default video rates, highest first: each divides 100, as GIF frame delays need.
+FRAME_RATES = (50, 25, 20, 10, 5, 4, 2, 1)
+
+
+def is_leg(env_cls: type) -> bool:
+    """Whether a registered env class is the leg (its config has the slider's initial state)."""
+    return hasattr(env_cls.default_config(), "pos_slider_init")
+
+
+def drop_overrides(height: float = DROP_HEIGHT) -> dict[str, Any]:
+    """Leg config overrides that fix the initial state: the drop from `height` (hip, m) at rest
+    in the reference's fixed posture."""
+    return {
+        "pos_slider_init": (height, height),
+        "theta_hip_init": (DROP_THETA_HIP, DROP_THETA_HIP),
+        "theta_knee_init": (DROP_THETA_KNEE, DROP_THETA_KNEE),
+        "vel_slider_init": (0.0, 0.0),
+        "omega_hip_init": (0.0, 0.0),
+        "omega_knee_init": (0.0, 0.0),
+    }
+
+
+def episode_kind(env: Env) -> str:
+    """'leg' (metrics hold the leg's PHYSICS_METRICS) or 'pendulum' (state holds θ)."""
+    state = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
+    if set(LEG_SIGNALS) <= set(state.metrics):
+        return "leg"
+    if hasattr(state.pipeline_state, "theta") and hasattr(getattr(env, "config", None), "l"):
+        return "pendulum"
+    raise ValueError(
+        f"cannot draw {type(env).__name__}: drawn are the leg envs (metrics "
+        f"{', '.join(LEG_SIGNALS)}) and the pendulum envs (state.pipeline_state.theta)"
+    )
+
+
+def record_episode(env: Env, params: Params, key: jax.Array, horizon: int) -> Episode:
+    """One greedy episode from `env.reset(key)`, `horizon` steps, as the drawings read it.
+
+    Leg: the metrics of step k describe the state s that its last inner step acted on, at
+    time ((k+1)·n − 1)/inner_rate for n inner steps per action (k/4000 s at 4 kHz).
+    Pendulum: θ_k before action k (θ_0 from reset) and that action, at time k·dt.
+    """
+    kind = episode_kind(env)
+    if kind == "leg":
+        keep = lambda state: {name: state.metrics[name] for name in LEG_SIGNALS}  # noqa: E731
+    else:
+        keep = lambda state: {"theta": state.pipeline_state.theta}  # noqa: E731
+    kept, actions = jax.jit(lambda k: record_trajectory(env, params, k, horizon, keep=keep))(key)
+    signals = {name: np.asarray(value, np.float64) for name, value in kept.items()}
+    steps = np.arange(horizon)
+    if kind == "leg":
+        cfg = env.config
+        time = ((steps + 1) * cfg.inner_per_outer - 1) / cfg.inner_rate
+        return Episode("leg", time, signals, leg_geometry(env.mj_model))
+    theta0 = np.asarray(env.reset(key).pipeline_state.theta, np.float64)
+    theta = np.concatenate([[theta0], signals["theta"][:-1]])
+    torque = np.asarray(actions, np.float64)[:, 0]
+    return Episode("pendulum", steps * env.config.dt, {"theta": theta, "torque": torque},
+                   env.config.l)  # fmt: skip
+
+
+def control_rate(env: Env) -> float:
+    """Recorded states (actions) per simulated second: the leg's outer rate, else 1/dt."""
+    cfg = env.config
+    return float(cfg.outer_rate) if hasattr(cfg, "outer_rate") else 1.0 / cfg.dt
+
+
+def render(
+    env: Env,
+    params: Params,
+    key: jax.Array,
+    horizon: int,
+    out: Path | None = None,
+    strip: Path | None = None,
+    *,
+    fps: int | None = None,
+    slowdown: float = 1.0,
+    size: tuple[int, int] = (480, 480),
+    renderer: str = "matplotlib",
+    times: tuple[float, ...] = (),
+) -> dict[str, Any]:
+    """Records one greedy episode and writes its video (`out`) and/or frame strip (`strip`).
+
+    Args:
+      env, params, key, horizon: the episode (`record_episode`).
+      out: .mp4 or .gif; strip: an image file (its suffix picks the format, e.g. .png).
+      fps: video frames per second (default: the highest of FRAME_RATES that the recorded
+        rate allows at this `slowdown`); slowdown: 2 plays at half speed.
+      size: (width, height) in pixels, even. renderer: 'matplotlib' or 'mujoco' (leg only).
+      times: the strip's times in s (default: 8 evenly spaced over the episode).
+    Returns:
+      A summary (paths, frames, fps, the episode's kind and duration).
+    """
+    width, height = size
+    if out is not None and out.suffix not in VIDEO_SUFFIXES:
+        raise ValueError(f"--out {str(out)!r}: the suffix must be one of {VIDEO_SUFFIXES}")
+    if min(width, height) < 64 or width % 2 or height % 2:
+        raise ValueError(f"--width {width} and --height {height} must be even and ≥ 64")
+    if renderer not in ("matplotlib", "mujoco"):
+        raise ValueError(f"--renderer must be 'matplotlib' or 'mujoco', got {renderer!r}")
+    rate = control_rate(env)
+    if fps is None:
+        fps = next((f for f in FRAME_RATES if f * slowdown <= rate), FRAME_RATES[-1])
+    episode = record_episode(env, params, key, horizon)
+    summary: dict[str, Any] = {"kind": episode.kind, "duration_s": float(episode.time[-1])}
+    if out is not None:
+        indices = frame_indices(episode.time, fps, slowdown)
+        frames = (
+            drawn_frames(episode, indices, width, height)
+            if renderer == "matplotlib"
+            else mujoco_frames(env.mj_model, episode, indices, width, height)
+        )
+        write_video(frames, out, fps)
+        summary.update(video=str(out), frames=len(indices), fps=fps, slowdown=slowdown)
+    if strip is not None:
+        save_strip(episode, times or strip_times(episode.time), strip)
+        summary["strip"] = str(strip)
+    return summary
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderArgs:
+    """Render one greedy episode of a saved policy: a video (.mp4/.gif) and/or a frame strip."""
+
+    env: str
+    """Registered environment name: a leg (leg, leg_100hz, ...) or a pendulum env."""
+    policy: Path
+    """Policy .npz (ours, or a reference agent from experiments/reference_agents/)."""
+    out: Path | None = None
+    """Video file, .mp4 (H.264) or .gif."""
+    strip: Path | None = None
+    """Frame-strip image (e.g. .png): drawings at --strip-times above the height traces."""
+    strip_times: tuple[float, ...] = ()
+    """Times (s) of the strip's drawings (default: 8 evenly spaced over the episode)."""
+    duration: float | None = None
+    """Simulated seconds to record (default: the env's horizon, tdpo_defaults['horizon'])."""
+    drop_height: float | None = None
+    """Leg only: hip height (m) of the fixed drop (default 0.7, in the reference's fixed
+    posture θ_hip = −0.8726, θ_knee = −1.7453 rad, at rest)."""
+    random_start: bool = False
+    """Draw the initial state from the env's own distribution (key from --seed) instead of the
+    leg's fixed drop. Non-leg envs always do."""
+    seed: int = 0
+    """Reset key PRNGKey(seed): the random start, and the leg's observation-noise offset."""
+    fps: int | None = None
+    """Video frames per second (default 50, or lower where the env records fewer states)."""
+    slowdown: float = 1.0
+    """Play the video this many times slower than real time."""
+    width: int = 480
+    """Video width in pixels (even)."""
+    height: int = 480
+    """Video height in pixels (even)."""
+    renderer: Literal["matplotlib", "mujoco"] = "matplotlib"
+    """'matplotlib': the planar drawing, on any machine. 'mujoco': MuJoCo's renderer (the leg
+    only), which needs OpenGL: set MUJOCO_GL=egl (GPU machine) or MUJOCO_GL=osmesa."""
+    env_option: tuple[str, ...] = ()
+    """Environment config overrides as KEY=VALUE (applied after the fixed drop's)."""
+    x64: bool = False
+    """Compute in float64."""
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of `python -m tdpo_jax.render`; exits 2 with a message on bad input."""
+    args = tyro.cli(
+        RenderArgs, args=argv, prog="python -m tdpo_jax.render", description=RenderArgs.__doc__
+    )
+    if args.x64:
+        jax.config.update("jax_enable_x64", True)
+    try:
+        summary = _run(args)
+    except (ValueError, FileNotFoundError, RuntimeError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(2)
+    print(json.dumps(summary, indent=2))
+
+
+def _run(args: RenderArgs) -> dict[str, Any]:
+    from tdpo_jax import envs
+    from tdpo_jax.cli import parse_env_options
+
+    if args.out is None and args.strip is None:
+        raise ValueError("nothing to write: pass --out VIDEO and/or --strip IMAGE")
+    if not args.policy.is_file():
+        raise FileNotFoundError(f"policy file {str(args.policy)!r} does not exist")
+    leg = is_leg(envs.env_class(args.env))
+    if args.drop_height is not None and (not leg or args.random_start):
+        raise ValueError("--drop-height sets the leg's fixed drop: a leg env, no --random-start")
+    overrides = parse_env_options(args.env_option)
+    height = DROP_HEIGHT if args.drop_height is None else args.drop_height
+    if leg and not args.random_start:
+        overrides = {**drop_overrides(height), **overrides}
+    env = envs.make(args.env, **overrides)
+    if leg and not args.random_start:
+        _check_drop(env, height)
+    params = load_policy(args.policy, dtype=jnp.zeros(()).dtype)
+    check_policy_fits(params, env.observation_size, env.action_size, args.env)
+    horizon = env.tdpo_defaults["horizon"]
+    if args.duration is not None:
+        horizon = round(args.duration * control_rate(env))
+        if horizon < 2:
+            raise ValueError(f"--duration {args.duration} s is under two steps of {args.env}")
+    summary = render(
+        env, params, jax.random.PRNGKey(args.seed), horizon, args.out, args.strip,
+        fps=args.fps, slowdown=args.slowdown, size=(args.width, args.height),
+        renderer=args.renderer, times=args.strip_times,
+    )  # fmt: skip
+    return {"env": args.env, "policy": str(args.policy), "steps": horizon, **summary}
+
+
+def _check_drop(env: Env, height: float) -> None:
+    """The fixed posture at `height` must start with the whole leg above the ground."""
+    _, knee, foot = leg_points(
+        leg_geometry(env.mj_model), np.array(height), np.array(DROP_THETA_HIP),
+        np.array(DROP_THETA_KNEE),
+    )  # fmt: skip
+    lowest = min(float(knee[1]), float(foot[1]))
+    if lowest <= 0.0:
+        raise ValueError(
+            f"--drop-height {height} starts the leg {-lowest:.3f} m below the ground; use a "
+            f"height above {height - lowest:.3f} m"
+        )
+
+
+if __name__ == "__main__":
+    main()
