@@ -131,6 +131,8 @@ def test_cli_renders_a_pendulum_and_rejects_bad_input(tmp_path, capsys):
         ([], "nothing to write"),
         (["--out", "x.gif", "--fps", "50"], "only 20 recorded states per second"),
         (["--out", "x.avi"], "the suffix must be one of"),
+        (["--strip", "x.abc"], "--strip 'x.abc': the suffix must be one of"),
+        (["--out", "x.gif", "--renderer", "mujoco"], "needs an env with an MjModel"),
     ):
         with pytest.raises(SystemExit) as exit_:
             render.main([*args, *extra])

@@ -25,13 +25,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import tyro
-from brax.envs.base import Env
+from brax.envs.base import Env, State
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 from tdpo_jax.drawing import Episode, leg_geometry, leg_points
 from tdpo_jax.policy import Params, check_policy_fits, load_policy
 from tdpo_jax.rollout import record_trajectory
 from tdpo_jax.video import (
-    VIDEO_SUFFIXES,
+    check_video,
     drawn_frames,
     frame_indices,
     mujoco_frames,
@@ -85,13 +86,11 @@ def record_episode(env: Env, params: Params, key: jax.Array, horizon: int) -> Ep
 
     Leg: the metrics of step k describe the state s that its last inner step acted on, at
     time ((k+1)·n − 1)/inner_rate for n inner steps per action (k/4000 s at 4 kHz).
-    Pendulum: θ_k before action k (θ_0 from reset) and that action, at time k·dt.
+    Pendulum: θ_k before action k (θ_0 from reset) and that action (the commanded torque), at
+    time k·dt.
     """
     kind = episode_kind(env)
-    if kind == "leg":
-        keep = lambda state: {name: state.metrics[name] for name in LEG_SIGNALS}  # noqa: E731
-    else:
-        keep = lambda state: {"theta": state.pipeline_state.theta}  # noqa: E731
+    keep = _leg_signals if kind == "leg" else _pendulum_angle
     kept, actions = jax.jit(lambda k: record_trajectory(env, params, k, horizon, keep=keep))(key)
     signals = {name: np.asarray(value, np.float64) for name, value in kept.items()}
     steps = np.arange(horizon)
@@ -104,6 +103,14 @@ def record_episode(env: Env, params: Params, key: jax.Array, horizon: int) -> Ep
     torque = np.asarray(actions, np.float64)[:, 0]
     return Episode("pendulum", steps * env.config.dt, {"theta": theta, "torque": torque},
                    env.config.l)  # fmt: skip
+
+
+def _leg_signals(state: State) -> dict[str, jax.Array]:
+    return {name: state.metrics[name] for name in LEG_SIGNALS}
+
+
+def _pendulum_angle(state: State) -> dict[str, jax.Array]:
+    return {"theta": state.pipeline_state.theta}
 
 
 def control_rate(env: Env) -> float:
@@ -138,16 +145,11 @@ def render(
     Returns:
       A summary (paths, frames, fps, the episode's kind and duration).
     """
-    width, height = size
-    if out is not None and out.suffix not in VIDEO_SUFFIXES:
-        raise ValueError(f"--out {str(out)!r}: the suffix must be one of {VIDEO_SUFFIXES}")
-    if min(width, height) < 64 or width % 2 or height % 2:
-        raise ValueError(f"--width {width} and --height {height} must be even and ≥ 64")
-    if renderer not in ("matplotlib", "mujoco"):
-        raise ValueError(f"--renderer must be 'matplotlib' or 'mujoco', got {renderer!r}")
     rate = control_rate(env)
     if fps is None:
         fps = next((f for f in FRAME_RATES if f * slowdown <= rate), FRAME_RATES[-1])
+    _check_outputs(env, out, strip, fps, slowdown, size, renderer, rate)  # before the rollout
+    width, height = size
     episode = record_episode(env, params, key, horizon)
     summary: dict[str, Any] = {"kind": episode.kind, "duration_s": float(episode.time[-1])}
     if out is not None:
@@ -163,6 +165,31 @@ def render(
         save_strip(episode, times or strip_times(episode.time), strip)
         summary["strip"] = str(strip)
     return summary
+
+
+def _check_outputs(
+    env: Env,
+    out: Path | None,
+    strip: Path | None,
+    fps: int,
+    slowdown: float,
+    size: tuple[int, int],
+    renderer: str,
+    rate: float,
+) -> None:
+    if out is not None:
+        check_video(out, fps, slowdown, recorded_rate=rate)
+    if strip is not None and strip.suffix[1:] not in FigureCanvasAgg.get_supported_filetypes():
+        formats = ", ".join(sorted(FigureCanvasAgg.get_supported_filetypes()))
+        raise ValueError(f"--strip {str(strip)!r}: the suffix must be one of {formats}")
+    if min(size) < 64 or size[0] % 2 or size[1] % 2:
+        raise ValueError(f"--width {size[0]} and --height {size[1]} must be even and ≥ 64")
+    if renderer not in ("matplotlib", "mujoco"):
+        raise ValueError(f"--renderer must be 'matplotlib' or 'mujoco', got {renderer!r}")
+    if renderer == "mujoco" and not hasattr(env, "mj_model"):
+        raise ValueError(
+            f"--renderer mujoco needs an env with an MjModel (the leg), not {type(env).__name__}"
+        )
 
 
 @dataclasses.dataclass(frozen=True)

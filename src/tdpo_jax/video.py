@@ -22,6 +22,26 @@ from tdpo_jax.drawing import Episode, painter
 VIDEO_SUFFIXES = (".mp4", ".gif")
 
 
+def check_video(
+    path: str | Path | None, fps: float, slowdown: float = 1.0, recorded_rate: float | None = None
+) -> None:
+    """Raises a ValueError for settings no video can be made with: a suffix other than
+    VIDEO_SUFFIXES, fps or slowdown ≤ 0, a .gif fps that does not divide 100 (GIF frame delays
+    are whole centiseconds, so it would play at the wrong speed), or more frames per simulated
+    second (fps·slowdown) than `recorded_rate` states were recorded per second."""
+    if path is not None and Path(path).suffix not in VIDEO_SUFFIXES:
+        raise ValueError(f"video {str(path)!r}: the suffix must be one of {VIDEO_SUFFIXES}")
+    if fps <= 0 or slowdown <= 0:
+        raise ValueError(f"fps and slowdown must be > 0, got {fps}, {slowdown}")
+    if path is not None and Path(path).suffix == ".gif" and 100 % fps:
+        raise ValueError(f"a .gif needs an fps that divides 100 (50, 25, 20, ...), got {fps}")
+    if recorded_rate is not None and fps * slowdown > recorded_rate * (1 + 1e-9):
+        raise ValueError(
+            f"fps × slowdown = {fps * slowdown:g} frames per simulated second, but the episode "
+            f"has only {recorded_rate:g} recorded states per second; lower --fps or --slowdown"
+        )
+
+
 def frame_indices(time: np.ndarray, fps: float, slowdown: float = 1.0) -> np.ndarray:
     """Recorded steps shown at `fps` video frames per second, `slowdown` times slower than
     real time: the step nearest to each t_j = t_0 + j/(fps·slowdown) up to the last step.
@@ -29,16 +49,9 @@ def frame_indices(time: np.ndarray, fps: float, slowdown: float = 1.0) -> np.nda
     Raises:
       ValueError: fps·slowdown asks for more frames per simulated second than were recorded.
     """
-    if fps <= 0 or slowdown <= 0:
-        raise ValueError(f"fps and slowdown must be > 0, got {fps}, {slowdown}")
     dt = float(time[1] - time[0]) if len(time) > 1 else 1.0 / (fps * slowdown)
-    per_second = fps * slowdown
-    if per_second * dt > 1.0 + 1e-9:
-        raise ValueError(
-            f"fps × slowdown = {per_second:g} frames per simulated second, but the episode has "
-            f"only {1 / dt:g} recorded states per second; lower --fps or --slowdown"
-        )
-    targets = np.arange(time[0], time[-1] + 0.5 * dt, 1.0 / per_second)
+    check_video(None, fps, slowdown, recorded_rate=1.0 / dt)
+    targets = np.arange(time[0], time[-1] + 0.5 * dt, 1.0 / (fps * slowdown))
     return np.clip(np.round((targets - time[0]) / dt).astype(int), 0, len(time) - 1)
 
 
@@ -59,17 +72,13 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: int) -> Pat
     """Writes `frames` as .mp4 (H.264 through imageio-ffmpeg) or .gif (Pillow, looping).
 
     Raises:
-      ValueError: another suffix, or a .gif `fps` that does not divide 100 (GIF frame delays
-        are whole centiseconds, so any other rate would play at the wrong speed).
+      ValueError: settings that `check_video` refuses.
     """
     import imageio.v2 as imageio
 
     path = Path(path)
-    if path.suffix not in VIDEO_SUFFIXES:
-        raise ValueError(f"video {str(path)!r}: the suffix must be one of {VIDEO_SUFFIXES}")
+    check_video(path, fps)
     if path.suffix == ".gif":
-        if 100 % fps:
-            raise ValueError(f"a .gif needs an fps that divides 100 (50, 25, 20, ...), got {fps}")
         writer = imageio.get_writer(path, mode="I", duration=1000 // fps, loop=0)
     else:
         writer = imageio.get_writer(path, fps=fps, macro_block_size=2)
