@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+FUSED_LOOPS = ("auto", "scan", "while", "unrolled")
 # The full knee constraint range, also the knee's initial-state range (§6.6, §6.7).
 KNEE_RANGE = (-2.705260340591211, -0.6108652381980153)
 
@@ -59,9 +60,10 @@ class LegConfig:
     # fused physics: Newton iterations per step, each with an exact line search (no early exit);
     # 6 converge from a cold start on all of 10,000 random contact states (5 miss 8 of them)
     fused_iterations: int = 6
-    # fused physics: "unrolled" writes the Newton iterations out, "scan" loops over one copy
-    # (envs/leg_fused_solver.py `solve`; the choice trades compile time against kernel count)
-    fused_loop: str = "scan"
+    # fused physics: how the Newton iterations run (envs/leg_fused_solver.py `solve`): "scan"
+    # all of them in a fori_loop, "while" until converged, "unrolled" written out; "auto" is
+    # "while" on a CPU and "scan" on an accelerator (where a loop predicate is read back)
+    fused_loop: str = "auto"
     # MJX (physics="mjx") solver budget; the "Solver settings" note in envs/leg.py says why.
     solver_iterations: int = 8  # mj opt.iterations (MuJoCo default 100)
     solver_ls_iterations: int = 4  # mj opt.ls_iterations (MuJoCo default 50)
@@ -84,8 +86,8 @@ class LegConfig:
             raise ValueError(
                 f"fused_iterations must be an integer ≥ 1, got {self.fused_iterations!r}"
             )
-        if self.fused_loop not in ("unrolled", "scan"):
-            raise ValueError(f"fused_loop must be 'unrolled' or 'scan', got {self.fused_loop!r}")
+        if self.fused_loop not in FUSED_LOOPS:
+            raise ValueError(f"fused_loop must be one of {FUSED_LOOPS}, got {self.fused_loop!r}")
         if self.solver_loop not in ("while", "fixed"):
             raise ValueError(f"solver_loop must be 'while' or 'fixed', got {self.solver_loop!r}")
         if self.inner_rate % self.outer_rate:

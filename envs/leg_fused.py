@@ -229,13 +229,22 @@ def refresh_positions(fm: FusedModel, data: FusedData) -> FusedData:
     return data._replace(site_xz=kin.site_xz(), contact_dist=dists)
 
 
+def resolve_loop(loop: str) -> str:
+    """LegConfig.fused_loop with "auto" resolved for JAX's default backend: "while" on a CPU,
+    where the early exit is free, "scan" elsewhere (a GPU would read every iteration's loop
+    predicate back to the host)."""
+    if loop == "auto":
+        return "while" if jax.default_backend() == "cpu" else "scan"
+    return loop
+
+
 class FusedPhysics:
     """The leg stepped by this module: the same methods as `leg_physics.MjxPhysics`."""
 
     def __init__(self, mj_model, config):
         self.model = fused_model(mj_model)
         self.iterations = config.fused_iterations
-        self.loop = config.fused_loop
+        self.loop = resolve_loop(config.fused_loop)
 
     def init(self, qpos: jax.Array, qvel: jax.Array) -> FusedData:
         """mj_forward at (qpos, qvel) [3] each, in the leg's order."""

@@ -179,13 +179,28 @@ def newton_iteration(problem: Problem, qacc: tuple) -> tuple:
     return tuple(a + alpha * s for a, s in zip(qacc, search, strict=True))
 
 
+def _zones(problem: Problem, qacc: tuple) -> tuple:
+    """Each row's zone at qacc: contact 1 pushing / 0 slack; friction −1 / 0 (quadratic) / +1."""
+    zones = []
+    for row, x in zip(problem.rows, residuals(problem, qacc), strict=True):
+        if row.limit:
+            zones.append(jnp.where(row.d * x <= -row.limit, -1, jnp.where(row.d * x >= row.limit,
+                                                                          1, 0)))  # fmt: skip
+        else:
+            zones.append((x < 0).astype(jnp.int32))
+    return tuple(zones)
+
+
 def solve(problem: Problem, qacc_warmstart: tuple, iterations: int, loop: str) -> tuple:
     """The constrained acceleration: MJX's warm start (the better of the previous solve's qacc
-    and qacc_smooth), then `iterations` Newton iterations.
+    and qacc_smooth), then Newton iterations, at most `iterations` of them.
 
-    `loop` "unrolled" writes every iteration out (straight-line code, one fusion region), "scan"
-    runs them in a `lax.fori_loop` of static trip count (one copy of the iteration to compile,
-    and a few kernels per iteration on a GPU)."""
+    `loop`: "scan" runs all `iterations` in a `lax.fori_loop` of static trip count (one copy of
+    the iteration to compile; on a GPU no loop predicate is read back to the host); "unrolled"
+    writes them out (straight-line code; slow to compile on a GPU); "while" stops once no row
+    changes zone in an iteration (then the last Newton step was exact: it minimised the quadratic
+    of that zone pattern and stayed in it, so it is the minimiser), which on a CPU, where a loop
+    predicate costs nothing, skips the iterations that warm-started steps do not need."""
     warm_better = total_cost(problem, qacc_warmstart) < total_cost(problem, problem.qacc_smooth)
     qacc = tuple(jnp.where(warm_better, w, s)
                  for w, s in zip(qacc_warmstart, problem.qacc_smooth, strict=True))  # fmt: skip
@@ -193,4 +208,21 @@ def solve(problem: Problem, qacc_warmstart: tuple, iterations: int, loop: str) -
         for _ in range(iterations):
             qacc = newton_iteration(problem, qacc)
         return qacc
-    return jax.lax.fori_loop(0, iterations, lambda _, a: newton_iteration(problem, a), qacc)
+    if loop == "scan":
+        return jax.lax.fori_loop(0, iterations, lambda _, a: newton_iteration(problem, a), qacc)
+    if loop != "while":
+        raise ValueError(f"loop must be 'scan', 'while' or 'unrolled', got {loop!r}")
+
+    def body(carry: tuple) -> tuple:
+        count, a, zones, _ = carry
+        a = newton_iteration(problem, a)
+        new_zones = _zones(problem, a)
+        same = jnp.all(jnp.stack([z == n for z, n in zip(zones, new_zones, strict=True)]))
+        return count + 1, a, new_zones, same
+
+    def more(carry: tuple) -> jax.Array:
+        count, _, _, converged = carry
+        return (count < iterations) & ~converged
+
+    start = (jnp.zeros((), jnp.int32), qacc, _zones(problem, qacc), jnp.zeros((), bool))
+    return jax.lax.while_loop(more, body, start)[1]

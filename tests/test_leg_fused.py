@@ -74,8 +74,8 @@ def compared():
             return d.qacc, force, d._impl.efc_force[3:], d._impl.contact.dist
 
         def ours(qpos, qvel, ctrl, warm):
-            f = leg_fused.forward(fm, qpos, qvel, ctrl, warm, config.fused_iterations,
-                                  config.fused_loop)  # fmt: skip
+            loop = leg_fused.resolve_loop(config.fused_loop)
+            f = leg_fused.forward(fm, qpos, qvel, ctrl, warm, config.fused_iterations, loop)
             return jnp.stack(f.qacc), f.contact_force_z, f.contact_dist
 
         states = random_states(0)

@@ -40,20 +40,23 @@ def test_the_fixed_loop_runs_the_whole_budget_in_the_env(x64):
 
 def test_the_fused_loop_forms_agree_with_each_other_and_mjx(x64):
     # the fused solver's Newton iterations in a fori_loop or written out are the same arithmetic
-    # (standing still on the ground, warm-started: here even 1 iteration is exact, so that the
-    # iteration count matters is checked along the C-engine drops, test_leg_c_engine.py)
+    # and the early exit stops only at the minimiser (standing on the ground, warm-started: here
+    # even 1 iteration is exact, so the iteration count is checked along the C-engine drops,
+    # test_leg_c_engine.py, and from cold starts in test_leg_fused.py)
     assert envs.make("leg", fused_loop="unrolled").physics.loop == "unrolled"  # it is wired
     scan = _qpos_trajectory(physics="fused", fused_loop="scan")
     unrolled = _qpos_trajectory(physics="fused", fused_loop="unrolled")
+    early_exit = _qpos_trajectory(physics="fused", fused_loop="while")
     mjx = _qpos_trajectory(solver_loop="while")
     assert np.max(np.abs(scan - unrolled)) < 1e-12
+    assert np.max(np.abs(scan - early_exit)) < 1e-12
     assert np.max(np.abs(scan - mjx)) < 1e-9
 
 
 def test_a_bad_solver_loop_is_named():
     with pytest.raises(ValueError, match="solver_loop must be 'while' or 'fixed', got 'fast'"):
         envs.make("leg", solver_loop="fast")
-    with pytest.raises(ValueError, match="fused_loop must be 'unrolled' or 'scan', got 'fast'"):
+    with pytest.raises(ValueError, match="fused_loop must be one of .* got 'fast'"):
         envs.make("leg", fused_loop="fast")
     with pytest.raises(ValueError, match="physics must be 'fused' or 'mjx', got 'warp'"):
         envs.make("leg", physics="warp")
