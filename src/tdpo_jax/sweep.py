@@ -45,6 +45,23 @@ def grid_points(grid: dict[str, list[float]], seeds: list[int]) -> list[dict[str
     ]
 
 
+def stack_lanes(points: list[dict[str, Any]], base: HParams) -> tuple[jax.Array, HParams]:
+    """PRNG keys [lanes] and HParams columns [lanes] for vmapping `make_train` over `points`.
+
+    Args:
+      points: one dict per lane with its "seed" and any HParams fields it sets (other keys are
+        ignored).
+      base: the value of every field a point does not set.
+    """
+    dtype = jnp.zeros(()).dtype
+    columns = {
+        name: jnp.array([p.get(name, getattr(base, name)) for p in points], dtype)
+        for name in HParams._fields
+    }
+    keys = jnp.stack([jax.random.PRNGKey(p["seed"]) for p in points])
+    return keys, HParams(**columns)
+
+
 def run_sweep(
     env: Env,
     grid: dict[str, list[float]],
@@ -66,13 +83,7 @@ def run_sweep(
     """
     config, base = for_env(env, **settings)
     points = grid_points(grid, seeds)
-    dtype = jnp.zeros(()).dtype
-    columns = {
-        name: jnp.array([p.get(name, getattr(base, name)) for p in points], dtype)
-        for name in HParams._fields
-    }
-    hparams = HParams(**columns)
-    keys = jnp.stack([jax.random.PRNGKey(p["seed"]) for p in points])
+    keys, hparams = stack_lanes(points, base)
     start = time.perf_counter()
     _, metrics = jax.jit(jax.vmap(make_train(config, env, iterations)))(keys, hparams)
     payoff = np.asarray(jax.device_get(metrics.normalized_payoff))  # [lanes, iterations]

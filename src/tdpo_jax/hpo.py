@@ -1,0 +1,291 @@
+"""Hyper-parameter search with Optuna's ask/tell: each batch of proposals is one vmapped program.
+
+    python -m tdpo_jax.hpo --env pendulum_nlr_v1 --trials 48 --batch 8 --seeds 2 \\
+        --iterations 200 --study sqlite:///hpo.db
+
+Each batch asks Optuna's TPE sampler for B proposals and trains B × S lanes (every proposal on
+the same S seeds, 0 … S−1) as one `jit(vmap(...))` of `hpo_trial.make_trial`: `HParams` are
+pytree leaves, so float settings vary per lane. Static `TDPOConfig` settings (num_pairs, window,
+…) change shapes, so proposals are grouped by their static values and each group is one program
+(one compile per group and lane count, cached for later batches). A trial's value is its
+objective averaged over the seeds (`hpo_trial`), and the study lives in any Optuna storage
+(SQLite: stop and continue; `--trials` counts the study's finished trials).
+
+The sampler is Optuna's default TPE (as the paper, C.10.3) with its default constant liar, which
+keeps the B proposals of one batch apart while their results are pending.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, Literal
+
+import jax
+import numpy as np
+from brax.envs.base import Env
+
+from tdpo_jax import counter, hpo_report, hpo_space
+from tdpo_jax.config import HParams, TDPOConfig, for_env
+from tdpo_jax.hpo_trial import Scoring, make_trial
+from tdpo_jax.sweep import stack_lanes
+
+try:
+    import optuna
+except ImportError as error:  # optuna is the [hpo] extra
+    raise ImportError("tdpo_jax.hpo needs optuna: pip install 'tdpo-jax[hpo]'") from error
+
+Objective = Literal["final", "best_last_k"]
+
+RESUME_FIELDS = (
+    "env", "env_options", "iterations", "seeds", "objective", "last_k",
+    "eval_episodes", "eval_seed", "eval_discount", "fixed", "space", "x64",
+)  # fmt: skip
+"""Settings a resumed study must share; trials, batch, sampler seed and out_dir may change."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchSettings:
+    """What a search trains and how it scores (RESUME_FIELDS must match on resume)."""
+
+    env: str
+    env_options: dict[str, Any]
+    iterations: int
+    seeds: int
+    objective: Objective
+    last_k: int  # scored iterations of 'best_last_k' (1 for 'final')
+    eval_episodes: int
+    eval_seed: int
+    eval_discount: float | None  # None: the env's discount
+    fixed: dict[str, Any]  # TDPO settings shared by every trial (--set)
+    space: tuple[str, ...]  # dimension specs; () is `hpo_space.default_space`
+    x64: bool
+    trials: int = 30
+    batch: int = 10
+    sampler_seed: int = 0
+    enqueue_defaults: bool = True
+    out_dir: Path = Path("runs/hpo")
+
+    def signature(self) -> dict[str, Any]:
+        """The settings a resumed study must share (JSON-normalised)."""
+        return json.loads(json.dumps({k: getattr(self, k) for k in RESUME_FIELDS}, default=str))
+
+    def check(self) -> None:
+        """Raises ValueError naming the first count or option out of range."""
+        counts = {"trials": self.trials, "batch": self.batch, "seeds": self.seeds}
+        counts.update(iterations=self.iterations, eval_episodes=self.eval_episodes)
+        bad = {name: n for name, n in counts.items() if n < 1}
+        if bad:
+            raise ValueError(f"counts must be ≥ 1, got {bad}")
+        if self.objective not in ("final", "best_last_k"):
+            raise ValueError(f"objective {self.objective!r}; valid: 'final', 'best_last_k'")
+        if not 1 <= self.last_k <= self.iterations:
+            raise ValueError(f"last_k={self.last_k} must be in 1 … iterations={self.iterations}")
+        if self.objective == "final" and self.last_k != 1:
+            raise ValueError("last_k applies to objective 'best_last_k' only")
+        if self.eval_discount is not None and not 0.0 < self.eval_discount <= 1.0:
+            raise ValueError(f"eval_discount={self.eval_discount}; valid: 0 < γ ≤ 1")
+
+
+def dimensions(env: Env, settings: SearchSettings) -> list[hpo_space.Dimension]:
+    """The checked search space of `settings` (the default one when no spec is given)."""
+    _, base = for_env(env, **settings.fixed)
+    specs = settings.space
+    dims = [hpo_space.parse_dimension(s) for s in specs] or hpo_space.default_space(
+        base, settings.fixed
+    )
+    if not dims:
+        raise ValueError("nothing to search: every default dimension is fixed by --set")
+    hpo_space.check_space(dims, env, settings.fixed)
+    return dims
+
+
+def scoring(env: Env, settings: SearchSettings) -> Scoring:
+    """The objective's scoring rollouts: the env's horizon and (unless set) discount."""
+    config, hparams = for_env(env)
+    discount = hparams.discount if settings.eval_discount is None else settings.eval_discount
+    return Scoring(
+        settings.eval_episodes, settings.eval_seed, config.horizon, discount, settings.last_k
+    )
+
+
+def open_study(
+    storage: str | None, study_name: str, settings: SearchSettings
+) -> tuple[optuna.Study, int]:
+    """Creates or loads the study; returns it and the number of interrupted trials re-queued.
+
+    Raises:
+      ValueError: the stored study was made with other settings (its signature differs).
+    """
+    sampler = optuna.samplers.TPESampler(seed=settings.sampler_seed)
+    study = optuna.create_study(
+        storage=storage,
+        study_name=study_name,
+        sampler=sampler,
+        direction="maximize",
+        load_if_exists=True,
+    )
+    signature = settings.signature()
+    stored = study.user_attrs.get("signature")
+    if stored is None:
+        study.set_user_attr("signature", signature)
+    elif stored != signature:
+        diff = {k: (stored.get(k), v) for k, v in signature.items() if stored.get(k) != v}
+        raise ValueError(
+            f"study {study_name!r} was made with other settings (stored, now): {diff}; "
+            "rerun with the stored settings, or start a new study with --study-name"
+        )
+    # A trial left RUNNING was cut off (Ctrl-C, a lost session): fail it and ask its point again.
+    stale = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
+    for trial in stale:
+        study.tell(trial.number, state=optuna.trial.TrialState.FAIL)
+        study.enqueue_trial(trial.params, user_attrs={"requeued_from": trial.number})
+    return study, len(stale)
+
+
+class Lanes:
+    """Compiled trial programs, one per (static config, lane count), reused across batches."""
+
+    def __init__(self, env: Env, settings: SearchSettings) -> None:
+        self.env, self.settings = env, settings
+        self.scoring = scoring(env, settings)
+        self.compiled: dict[tuple[TDPOConfig, int], Any] = {}
+        self.compile_s = 0.0
+
+    def run(self, config: TDPOConfig, proposals: list[dict[str, Any]], base: HParams) -> dict:
+        """Trains every proposal × seed; returns per-proposal arrays [proposals, seeds, ...]."""
+        seeds = range(self.settings.seeds)
+        points = [{"seed": seed, **p} for p in proposals for seed in seeds]
+        keys, hparams = stack_lanes(points, base)
+        cache_key = (config, len(points))
+        if cache_key not in self.compiled:
+            start = time.perf_counter()
+            trial = make_trial(self.env, config, self.settings.iterations, self.scoring)
+            program = jax.jit(jax.vmap(trial)).lower(keys, hparams).compile()
+            self.compiled[cache_key] = program
+            self.compile_s += time.perf_counter() - start
+        outputs = jax.device_get(self.compiled[cache_key](keys, hparams))
+        shape = (len(proposals), self.settings.seeds)
+        scores = np.asarray(outputs.scores, np.float64).reshape(*shape, -1)
+        per_seed = scores[..., -1] if self.settings.objective == "final" else scores.max(-1)
+        return {
+            "seed_objectives": per_seed,
+            "final_training_payoff": np.asarray(outputs.training_payoff)[:, -1].reshape(shape),
+            "env_steps": counter.to_int(outputs.env_steps).reshape(shape),
+        }
+
+
+def evaluate_batch(
+    lanes: Lanes, proposals: list[dict[str, Any]]
+) -> tuple[list[dict[str, Any]], int]:
+    """Results of a batch (one per proposal, in order) and the number of static groups."""
+    settings, env = lanes.settings, lanes.env
+    groups: dict[tuple, list[int]] = {}
+    for index, proposal in enumerate(proposals):
+        static = tuple((k, v) for k, v in sorted(proposal.items()) if k in hpo_space.STATIC_FIELDS)
+        groups.setdefault(static, []).append(index)
+    results: list[dict[str, Any]] = [{} for _ in proposals]
+    for static, members in groups.items():
+        try:
+            config, base = for_env(env, **{**settings.fixed, **dict(static)})
+        except ValueError as error:  # a combination no single range check sees (K ∤ N)
+            for index in members:
+                results[index] = {"failure": str(error)}
+            continue
+        floats = [{k: v for k, v in proposals[i].items() if k in HParams._fields} for i in members]
+        arrays = lanes.run(config, floats, base)
+        for row, index in enumerate(members):
+            results[index] = {name: values[row].tolist() for name, values in arrays.items()}
+    return results, len(groups)
+
+
+def tell(study: optuna.Study, trial: optuna.Trial, result: dict[str, Any], batch: int) -> None:
+    """Records one trial: its value (mean over seeds) or a failure with the reason."""
+    trial.set_user_attr("batch", batch)
+    for name, value in result.items():
+        trial.set_user_attr(name, value)
+    objectives = result.get("seed_objectives")
+    if objectives is None or not np.all(np.isfinite(objectives)):
+        trial.set_user_attr("failure", result.get("failure", "non-finite payoff"))
+        study.tell(trial, state=optuna.trial.TrialState.FAIL)
+    else:
+        study.tell(trial, float(np.mean(objectives)))
+
+
+def run_search(
+    env: Env,
+    settings: SearchSettings,
+    storage: str | None,
+    study_name: str,
+    log: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Runs batches until the study holds `settings.trials` finished trials; writes the outputs.
+
+    Returns:
+      `hpo_report.write_outputs`'s summary (best value, settings, command, file paths).
+    """
+    settings.check()
+    dims = dimensions(env, settings)
+    study, requeued = open_study(storage, study_name, settings)
+    log(f"study {study_name!r} in {storage or 'memory (not resumable)'}; searching:")
+    for line in hpo_space.describe(dims):
+        log(f"  {line}")
+    if requeued:
+        log(f"re-queued {requeued} trial(s) left running by an interrupted search")
+    if settings.enqueue_defaults and not study.trials:
+        defaults = hpo_space.search_params(dims, _env_values(env, settings, dims))
+        if defaults is not None:  # the paper seeded its HPO with the central setting (C.10.1)
+            study.enqueue_trial(defaults, user_attrs={"env_defaults": True})
+    lanes = Lanes(env, settings)
+    batch = 0
+    while (done := _finished(study)) < settings.trials:
+        batch += 1
+        start, compile_before = time.perf_counter(), lanes.compile_s
+        trials = [study.ask() for _ in range(min(settings.batch, settings.trials - done))]
+        proposals = [hpo_space.suggest(trial, dims) for trial in trials]
+        results, num_groups = evaluate_batch(lanes, proposals)
+        for trial, proposal, result in zip(trials, proposals, results, strict=True):
+            trial.set_user_attr("settings", json.loads(json.dumps(proposal)))
+            tell(study, trial, result, batch)
+        summary = hpo_report.write_outputs(study, env, settings, dims, study_name)
+        log(_progress_line(study, trials, num_groups, start, lanes.compile_s - compile_before))
+    summary = hpo_report.write_outputs(study, env, settings, dims, study_name)
+    log(hpo_report.format_best(summary))
+    return summary
+
+
+def _env_values(env: Env, settings: SearchSettings, dims: list) -> dict[str, Any]:
+    config, hparams = for_env(env, **settings.fixed)
+    values = {**dataclasses.asdict(config), **hparams._asdict()}
+    values["hidden_sizes"] = tuple(values["hidden_sizes"])
+    return {dim.name: values[dim.name] for dim in dims}
+
+
+def _finished(study: optuna.Study) -> int:
+    return sum(t.state.is_finished() for t in study.get_trials(deepcopy=False))
+
+
+def _progress_line(study: optuna.Study, trials: list, groups: int, start: float, compile_s: float):
+    finished = {t.number: t for t in study.get_trials(deepcopy=False)}
+    values = [finished[t.number].value for t in trials if finished[t.number].value is not None]
+    batch_best = f"{max(values):+.5f}" if values else "none"
+    failed = len(trials) - len(values)
+    try:
+        best = f"{study.best_value:+.5f} (trial {study.best_trial.number})"
+    except ValueError:
+        best = "none yet"
+    return (
+        f"trials {trials[0].number}-{trials[-1].number} | {groups} group(s) | "
+        f"{time.perf_counter() - start:.1f} s ({compile_s:.1f} s compiling) | "
+        f"batch best {batch_best}{f' ({failed} failed)' if failed else ''} | study best {best} | "
+        f"{_finished(study)} finished"
+    )
+
+
+if __name__ == "__main__":
+    from tdpo_jax.cli_tools import hpo_main
+
+    hpo_main()
