@@ -84,6 +84,8 @@ def hpo_main(argv: list[str] | None = None) -> None:
                 f"--storage {args.storage!r} is not a database URL; for SQLite: "
                 f"sqlite:///{args.storage}"
             )
+        if args.storage is not None and args.storage.startswith("sqlite:///"):
+            Path(args.storage.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
         env_options = parse_env_options(args.env_option)
         settings = SearchSettings(
             env=args.env,

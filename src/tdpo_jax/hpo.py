@@ -155,9 +155,20 @@ class Lanes:
         self.compiled: dict[tuple[TDPOConfig, int], Any] = {}
         self.compile_s = 0.0
 
-    def run(self, config: TDPOConfig, proposals: list[dict[str, Any]], base: HParams) -> dict:
-        """Trains every proposal × seed; returns per-proposal arrays [proposals, seeds, ...]."""
-        seeds = range(self.settings.seeds)
+    def run(
+        self,
+        config: TDPOConfig,
+        proposals: list[dict[str, Any]],
+        base: HParams,
+        seeds: list[int] | None = None,
+    ) -> dict[str, np.ndarray]:
+        """Trains every proposal × seed (default 0 … S−1); returns arrays [proposals, seeds, …].
+
+        Returns:
+          "seed_objectives" [P, S], "scores" [P, S, k] (the score after each scored iteration),
+          "final_training_payoff" [P, S], "env_steps" [P, S].
+        """
+        seeds = list(range(self.settings.seeds)) if seeds is None else seeds
         points = [{"seed": seed, **p} for p in proposals for seed in seeds]
         keys, hparams = stack_lanes(points, base)
         cache_key = (config, len(points))
@@ -168,11 +179,12 @@ class Lanes:
             self.compiled[cache_key] = program
             self.compile_s += time.perf_counter() - start
         outputs = jax.device_get(self.compiled[cache_key](keys, hparams))
-        shape = (len(proposals), self.settings.seeds)
+        shape = (len(proposals), len(seeds))
         scores = np.asarray(outputs.scores, np.float64).reshape(*shape, -1)
         per_seed = scores[..., -1] if self.settings.objective == "final" else scores.max(-1)
         return {
             "seed_objectives": per_seed,
+            "scores": scores,
             "final_training_payoff": np.asarray(outputs.training_payoff)[:, -1].reshape(shape),
             "env_steps": counter.to_int(outputs.env_steps).reshape(shape),
         }

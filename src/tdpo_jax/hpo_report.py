@@ -102,6 +102,7 @@ def write_outputs(
     }
     defaults = [row for row in complete if row.get("env_defaults")]
     if defaults:
+        summary["env_defaults_trial"] = defaults[0]["number"]
         summary["env_defaults_value"] = defaults[0]["value"]
     if not complete:
         return summary
@@ -130,7 +131,10 @@ def format_best(summary: dict[str, Any]) -> str:
         "  " + ", ".join(f"{k}={v}" for k, v in summary["best_settings"].items()),
     ]
     if "env_defaults_value" in summary:
-        lines.append(f"env defaults (trial 0): {summary['env_defaults_value']:+.6g}")
+        lines.append(
+            f"env defaults (trial {summary['env_defaults_trial']}): "
+            f"{summary['env_defaults_value']:+.6g}"
+        )
     lines.append(f"saved {summary['files']['best_config']}; train with it:")
     lines.append(f"  {summary['train_command']}")
     return "\n".join(lines)
