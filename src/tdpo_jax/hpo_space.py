@@ -129,11 +129,13 @@ def parse_dimension(spec: str) -> Dimension:
     name, sep, domain = spec.partition("=")
     if not sep or not domain:
         raise ValueError(f"--space {spec!r} is not NAME=LOW:HIGH or NAME=V1,V2,...")
-    if name == "horizon":
-        raise ValueError("horizon is the episode length the objective scores; it is not searched")
-    if name not in SEARCHABLE:
-        raise ValueError(f"cannot search {name!r}; searchable settings are {', '.join(SEARCHABLE)}")
     try:
+        if name == "horizon":
+            raise ValueError("horizon is the episode length the objective scores; not searched")
+        if name not in SEARCHABLE:
+            raise ValueError(
+                f"cannot search {name!r}; searchable settings are {', '.join(SEARCHABLE)}"
+            )
         if ":" not in domain:
             choices = tuple(_parse_choice(name, text) for text in domain.split(","))
             if len(set(choices)) < 2:
