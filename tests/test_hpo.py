@@ -1,0 +1,134 @@
+"""The HPO loop: lanes score what a plain fit + evaluate gives, static groups, resume, outputs."""
+
+import dataclasses
+import json
+import shlex
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import optuna
+import pytest
+import tyro
+from smooth_env import SmoothOscillator
+
+from tdpo_jax.cli import TrainArgs
+from tdpo_jax.config import for_env
+from tdpo_jax.evaluate import evaluate_policy
+from tdpo_jax.hpo import Lanes, SearchSettings, open_study, run_search
+from tdpo_jax.train import fit
+
+SMALL = dict(
+    num_pairs=4, line_search_states=2, init_exploration_std=0.3, wasserstein_coef=1.0,
+    trust_region_radius=100.0,
+)  # fmt: skip
+
+
+def settings(**changes):
+    base = SearchSettings(
+        env="smooth", env_options={}, iterations=2, seeds=1, objective="final", last_k=1,
+        eval_episodes=3, eval_seed=0, eval_discount=None, fixed={**SMALL, "window": 2},
+        space=(), x64=False, trials=4, batch=4,
+    )  # fmt: skip
+    return dataclasses.replace(base, **changes)
+
+
+def test_lane_scores_equal_a_plain_fit_then_evaluate(x64):
+    """Lane (setting 1, seed 1) of a 2 × 2 batch: its score after iterations 2 and 3 is
+    evaluate_policy of fit's policy after 2 and 3 iterations; best_last_k is their max."""
+    env = SmoothOscillator(horizon=10, fixed_init=False)
+    search = settings(iterations=3, seeds=2, objective="best_last_k", last_k=2)
+    lanes = Lanes(env, search)
+    config, base = for_env(env, **search.fixed)
+    arrays = lanes.run(config, [{}, {"cg_damping": 0.5}], base)
+    assert arrays["scores"].shape == (2, 2, 2)
+    np.testing.assert_array_equal(arrays["seed_objectives"], arrays["scores"].max(-1))
+    hparams = base._replace(cg_damping=0.5)
+    state, _ = fit(config=config, env=env, hparams=hparams, key=jax.random.PRNGKey(1),
+                   num_iterations=2, log=lambda _: None)  # fmt: skip
+    expected = []
+    for more in (0, 1):
+        if more:
+            state, _ = fit(config=config, env=env, hparams=hparams, key=jax.random.PRNGKey(1),
+                           num_iterations=1, log=lambda _: None, state=state)  # fmt: skip
+        stats = evaluate_policy(env, state.params, jax.random.PRNGKey(0), 3, 10, 0.95)
+        expected.append(stats["normalized_discounted_payoff"])
+    np.testing.assert_allclose(arrays["scores"][1, 1], expected, rtol=1e-9)
+    assert not np.allclose(arrays["scores"][0, 1], arrays["scores"][1, 1])  # λ matters
+
+
+def test_search_groups_static_values_resumes_and_writes_a_train_config(tmp_path):
+    env = SmoothOscillator(horizon=12, fixed_init=False)
+    storage = f"sqlite:///{tmp_path / 'hpo.db'}"
+    fixed = dict(SMALL)  # window is searched: 10 (the reference default) or 2
+    search = settings(
+        fixed=fixed, space=("window=2,10", "cg_damping=0:4"), out_dir=tmp_path / "out"
+    )
+    lines = []
+    summary = run_search(env, search, storage, "s", log=lines.append)
+    trials = json.loads((tmp_path / "out" / "trials.json").read_text())
+    assert [t["state"] for t in trials] == ["COMPLETE"] * 4
+    assert trials[0]["env_defaults"] and trials[0]["settings"]["window"] == 10  # the reference's
+    windows = {t["settings"]["window"] for t in trials}
+    progress = [line for line in lines if line.startswith("trials ")]
+    assert len(progress) == 1 and f"| {len(windows)} group(s) |" in progress[0]
+    assert summary["best_value"] == max(t["value"] for t in trials)
+    best = json.loads((tmp_path / "out" / "best_config.json").read_text())
+    assert set(best) == {"env", "env_options", "seed", "config", "hparams", "x64"}
+    config, hparams = for_env(env, **{**fixed, **summary["best_settings"]})
+    assert best["hparams"] == hparams._asdict()
+    assert best["config"]["window"] == config.window
+    # the printed command gives train the same settings
+    argv = shlex.split(summary["train_command"])[3:]
+    args = tyro.cli(TrainArgs, args=argv)
+    flags = {f.name: getattr(args, f.name) for f in dataclasses.fields(args)}
+    overrides = {k: v for k, v in flags.items() if k in {**best["config"], **best["hparams"]}}
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    assert for_env(env, **overrides) == (config, hparams)
+    assert (tmp_path / "out" / "hpo_progress.png").stat().st_size > 0
+
+    resumed = run_search(env, dataclasses.replace(search, trials=6, batch=2), storage, "s",
+                         log=lambda _: None)  # fmt: skip
+    again = json.loads((tmp_path / "out" / "trials.json").read_text())
+    assert resumed["finished_trials"] == 6
+    assert [t["value"] for t in again[:4]] == [t["value"] for t in trials]
+    with pytest.raises(ValueError, match=r"other settings .*'iterations': \(2, 3\)"):
+        run_search(env, dataclasses.replace(search, iterations=3, trials=7), storage, "s")
+
+
+def test_interrupted_trial_is_failed_and_asked_again(tmp_path):
+    storage = f"sqlite:///{tmp_path / 'hpo.db'}"
+    study, requeued = open_study(storage, "cut", settings())
+    assert requeued == 0
+    cut = study.ask()
+    cut.suggest_float("cg_damping", 0.1, 1.0, log=True)  # a search that died mid-batch
+    study, requeued = open_study(storage, "cut", settings(trials=9))  # trials may change
+    assert requeued == 1
+    trials = study.get_trials()
+    assert trials[0].state == optuna.trial.TrialState.FAIL
+    assert trials[1].state == optuna.trial.TrialState.WAITING
+    assert trials[1].system_attrs["fixed_params"] == trials[0].params
+
+
+def hpo_cli(*args, cwd):
+    return subprocess.run(
+        [sys.executable, "-m", "tdpo_jax.hpo", *args],
+        capture_output=True, text=True, cwd=cwd, timeout=600,
+    )  # fmt: skip
+
+
+def test_cli_runs_a_tiny_search_and_rejects_bad_input(tmp_path):
+    tiny = ["--env", "pendulum", "--iterations", "1", "--seeds", "1", "--eval-episodes", "2",
+            "--set", "horizon=10", "num_pairs=2", "line_search_states=1", "window=1"]  # fmt: skip
+    result = hpo_cli(*tiny, "--space", "nope=1:2", cwd=tmp_path)
+    assert result.returncode == 2 and "cannot search 'nope'" in result.stderr
+    result = hpo_cli(*tiny, "--storage", "hpo.db", cwd=tmp_path)
+    assert result.returncode == 2 and "sqlite:///hpo.db" in result.stderr
+    result = hpo_cli(*tiny, "--trials", "2", "--batch", "2", "--study", "sqlite:///db/h.db",
+                     "--out-dir", "out", "--space", "cg_damping=0:1", cwd=tmp_path)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "trials 0-1 | 1 group(s)" in result.stdout
+    assert "python -m tdpo_jax.train --env pendulum --iterations 1 --cg-damping" in result.stdout
+    assert (tmp_path / "db" / "h.db").is_file()
+    assert json.loads((tmp_path / "out" / "best_config.json").read_text())["env"] == "pendulum"
