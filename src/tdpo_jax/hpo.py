@@ -11,8 +11,9 @@ pytree leaves, so float settings vary per lane. Static `TDPOConfig` settings (nu
 objective averaged over the seeds (`hpo_trial`), and the study lives in any Optuna storage
 (SQLite: stop and continue; `--trials` counts the study's finished trials).
 
-The sampler is Optuna's default TPE (as the paper, C.10.3) with its default constant liar, which
-keeps the B proposals of one batch apart while their results are pending.
+The sampler is Optuna's TPE with its defaults (as the paper, C.10.3) and the constant liar
+(Optuna 5's default, set explicitly), which keeps the B proposals of one batch apart while their
+results are pending.
 """
 
 from __future__ import annotations
@@ -120,7 +121,7 @@ def open_study(
     Raises:
       ValueError: the stored study was made with other settings (its signature differs).
     """
-    sampler = optuna.samplers.TPESampler(seed=settings.sampler_seed)
+    sampler = optuna.samplers.TPESampler(seed=settings.sampler_seed, constant_liar=True)
     study = optuna.create_study(
         storage=storage,
         study_name=study_name,
