@@ -115,7 +115,7 @@ def test_cli_exports_checks_benchmarks_and_rejects_bad_input(tmp_path):
     assert result.returncode == 0, result.stderr
     assert "(4 → 64 → 64 → 2)" in result.stdout and "(ok, tolerance 1e-05)" in result.stdout
     report = json.loads((tmp_path / "c" / "result.json").read_text())
-    assert report["check"]["within_tolerance"] and report["bench"]["ns_per_call_median"] > 0
+    assert report["check"]["within_tolerance"] and report["bench"]["cpu_ns_per_call_median"] > 0
     assert sorted(p.name for p in (tmp_path / "c").iterdir()) == [
         "result.json", "tdpo_policy.c", "tdpo_policy.h",
     ]  # fmt: skip

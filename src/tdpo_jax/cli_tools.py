@@ -181,9 +181,10 @@ def export_main(argv: list[str] | None = None) -> None:
             binary = export_check.compile_harness(args.out, args.name, build_dir)
             results["bench"] = bench = export_check.bench_c(binary)
         print(
-            f"one call: {bench['ns_per_call_median']:.0f} ns median (min "
-            f"{bench['ns_per_call_min']:.0f}) with {bench['compiler_flags']}; "
-            f"{100 * bench['fraction_of_250us_period']:.3f}% of a 250 µs (4 kHz) period"
+            f"one call ({bench['compiler_flags']}): CPU time {bench['cpu_ns_per_call_median']:.0f}"
+            f" ns median (min {bench['cpu_ns_per_call_min']:.0f}), wall clock "
+            f"{bench['wall_ns_per_call_median']:.0f} ns; "
+            f"{100 * bench['cpu_fraction_of_250us_period']:.2f}% of a 250 µs (4 kHz) period"
         )
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

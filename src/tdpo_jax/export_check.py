@@ -2,8 +2,8 @@
 
 The C export is compiled with the system C compiler (`cc`, strict C99, warnings as errors)
 together with a small harness program: `harness eval` reads float32 observations from stdin and
-writes the actions to stdout; `harness bench CALLS` times CALLS calls and prints ns per call. The
-ONNX export runs in onnxruntime. Both are compared with `apply_policy` in float32 on the same
+writes the actions to stdout; `harness bench CALLS` times CALLS calls and prints ns per call
+(wall clock and CPU time). The ONNX export runs in onnxruntime. Both are compared with `apply_policy` in float32 on the same
 random observations; the error is normwise relative, max |a − μ| / max |μ| over all samples and
 action dimensions (an elementwise ratio would blow up at actions near 0).
 """
@@ -68,6 +68,11 @@ def harness_source(name: str) -> str:
 
 #include "{name}.h"
 
+static double elapsed_ns(const struct timespec *t)
+{{
+    return (double)(t[1].tv_sec - t[0].tv_sec) * 1e9 + (double)(t[1].tv_nsec - t[0].tv_nsec);
+}}
+
 int main(int argc, char **argv)
 {{
     float obs[{macro}_OBS_SIZE], action[{macro}_ACTION_SIZE];
@@ -82,19 +87,21 @@ int main(int argc, char **argv)
         long calls = atol(argv[2]), k;
         int i;
         volatile float sink = 0.0f;
-        struct timespec start, stop;
+        struct timespec wall[2], cpu[2];
         for (i = 0; i < {macro}_OBS_SIZE; ++i) {{
             obs[i] = 0.1f * (float)(i + 1);
         }}
-        clock_gettime(CLOCK_MONOTONIC, &start);
+        clock_gettime(CLOCK_MONOTONIC, &wall[0]);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &cpu[0]);
         for (k = 0; k < calls; ++k) {{
             obs[k % {macro}_OBS_SIZE] += 1e-6f; /* a new input every call */
             {name}(obs, action);
             sink += action[0];
         }}
-        clock_gettime(CLOCK_MONOTONIC, &stop);
-        printf("%.3f\\n", ((stop.tv_sec - start.tv_sec) * 1e9 + (stop.tv_nsec - start.tv_nsec))
-               / (double)calls);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &cpu[1]);
+        clock_gettime(CLOCK_MONOTONIC, &wall[1]);
+        /* ns per call: wall clock, and CPU time (which excludes time spent preempted) */
+        printf("%.3f %.3f\\n", elapsed_ns(wall) / (double)calls, elapsed_ns(cpu) / (double)calls);
         return 0;
     }}
     fprintf(stderr, "usage: %s eval < obs.f32 > actions.f32 | %s bench CALLS\\n", argv[0], argv[0]);
@@ -137,19 +144,26 @@ def run_c(binary: Path, obs: np.ndarray, action_size: int) -> np.ndarray:
 
 
 def bench_c(binary: Path, calls: int = 100_000, repeats: int = 7) -> dict[str, Any]:
-    """Time of one call (ns): median and min over `repeats` runs of `calls` calls each."""
-    times = []
+    """ns per call over `repeats` runs of `calls` calls: wall clock and process CPU time.
+
+    On a shared machine the wall clock includes time the process waited for a core; CPU time
+    does not, and is what one call costs on a core of its own (a real-time loop's case).
+    """
+    wall, cpu = [], []
     for _ in range(repeats):
         out = subprocess.run([str(binary), "bench", str(calls)], capture_output=True, check=True)
-        times.append(float(out.stdout))
-    median = statistics.median(times)
+        wall_ns, cpu_ns = map(float, out.stdout.split())
+        wall.append(wall_ns)
+        cpu.append(cpu_ns)
     return {
         "calls_per_repeat": calls,
         "repeats": repeats,
-        "ns_per_call_median": median,
-        "ns_per_call_min": min(times),
+        "wall_ns_per_call_median": statistics.median(wall),
+        "wall_ns_per_call_min": min(wall),
+        "cpu_ns_per_call_median": statistics.median(cpu),
+        "cpu_ns_per_call_min": min(cpu),
         "compiler_flags": " ".join(C_FLAGS),
-        "fraction_of_250us_period": median / (CONTROL_PERIOD_US * 1e3),
+        "cpu_fraction_of_250us_period": statistics.median(cpu) / (CONTROL_PERIOD_US * 1e3),
     }
 
 

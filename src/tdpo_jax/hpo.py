@@ -263,7 +263,7 @@ def run_search(
         for trial, proposal, result in zip(trials, proposals, results, strict=True):
             trial.set_user_attr("settings", json.loads(json.dumps(proposal)))
             tell(study, trial, result, batch)
-        summary = hpo_report.write_outputs(study, env, settings, dims, study_name)
+        hpo_report.write_outputs(study, env, settings, dims, study_name)  # a cut run keeps these
         log(_progress_line(study, trials, num_groups, start, lanes.compile_s - compile_before))
     summary = hpo_report.write_outputs(study, env, settings, dims, study_name)
     log(hpo_report.format_best(summary))
@@ -281,7 +281,9 @@ def _finished(study: optuna.Study) -> int:
     return sum(t.state.is_finished() for t in study.get_trials(deepcopy=False))
 
 
-def _progress_line(study: optuna.Study, trials: list, groups: int, start: float, compile_s: float):
+def _progress_line(
+    study: optuna.Study, trials: list, groups: int, start: float, compile_s: float
+) -> str:
     finished = {t.number: t for t in study.get_trials(deepcopy=False)}
     values = [finished[t.number].value for t in trials if finished[t.number].value is not None]
     batch_best = f"{max(values):+.5f}" if values else "none"
