@@ -110,16 +110,19 @@ def main(args: Args) -> None:
         fixed={}, space=(), x64=False, trials=args.trials, batch=args.batch, out_dir=args.out,
     )  # fmt: skip
     Path(args.storage.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
     summary = run_search(env, settings, args.storage, f"tdpo-{args.env}")
-    search_s = time.perf_counter() - start
     held = heldout(env, settings, best_settings(summary["best_settings"]), list(args.heldout_seeds))
+    trials = json.loads((args.out / "trials.json").read_text())
+    batch_s: dict[int, float] = {}  # a batch's trials all end together: its wall time
+    for t in trials:
+        if t.get("duration_s") is not None:
+            batch_s[t["batch"]] = max(batch_s.get(t["batch"], 0.0), t["duration_s"])
+    search_s = sum(batch_s.values())  # over every session of a resumed study
     held.update(search_wall_s=search_s, device=str(jax.devices()[0].device_kind))
     held["search_best_value"], held["search_defaults_value"] = (
         summary["best_value"], summary.get("env_defaults_value"),
     )  # fmt: skip
     (args.out / "heldout.json").write_text(json.dumps(held, indent=1))
-    trials = json.loads((args.out / "trials.json").read_text())
     plot(trials, held, args.out / "hpo_pendulum.png", args.env)
     for label in ("env_defaults", "best"):
         h = held[label]

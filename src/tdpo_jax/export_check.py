@@ -3,9 +3,10 @@
 The C export is compiled with the system C compiler (`cc`, strict C99, warnings as errors)
 together with a small harness program: `harness eval` reads float32 observations from stdin and
 writes the actions to stdout; `harness bench CALLS` times CALLS calls and prints ns per call
-(wall clock and CPU time). The ONNX export runs in onnxruntime. Both are compared with `apply_policy` in float32 on the same
-random observations; the error is normwise relative, max |a − μ| / max |μ| over all samples and
-action dimensions (an elementwise ratio would blow up at actions near 0).
+(wall clock and CPU time). The ONNX export runs in onnxruntime. Both are compared with
+`apply_policy` in float32 on the same random observations; the error is normwise relative,
+max |a − μ| / max |μ| over all samples and action dimensions (an elementwise ratio would blow up
+at actions near 0).
 """
 
 from __future__ import annotations

@@ -253,7 +253,7 @@ def run_search(
         if defaults is not None:  # the paper seeded its HPO with the central setting (C.10.1)
             study.enqueue_trial(defaults, user_attrs={"env_defaults": True})
     lanes = Lanes(env, settings)
-    batch = 0
+    batch = max((t.user_attrs.get("batch", 0) for t in study.get_trials(deepcopy=False)), default=0)
     while (done := _finished(study)) < settings.trials:
         batch += 1
         start, compile_before = time.perf_counter(), lanes.compile_s
