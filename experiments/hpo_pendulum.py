@@ -115,7 +115,7 @@ def main(args: Args) -> None:
     trials = json.loads((args.out / "trials.json").read_text())
     batch_s: dict[int, float] = {}  # a batch's trials all end together: its wall time
     for t in trials:
-        if t.get("duration_s") is not None:
+        if t.get("duration_s") is not None and "batch" in t:  # not a cut-off trial
             batch_s[t["batch"]] = max(batch_s.get(t["batch"], 0.0), t["duration_s"])
     search_s = sum(batch_s.values())  # over every session of a resumed study
     held.update(search_wall_s=search_s, device=str(jax.devices()[0].device_kind))

@@ -16,7 +16,7 @@ from smooth_env import SmoothOscillator
 from tdpo_jax.cli import TrainArgs
 from tdpo_jax.config import for_env
 from tdpo_jax.evaluate import evaluate_policy
-from tdpo_jax.hpo import Lanes, SearchSettings, open_study, run_search
+from tdpo_jax.hpo import Lanes, SearchSettings, counted_trials, open_study, run_search
 from tdpo_jax.train import fit
 
 SMALL = dict(
@@ -109,6 +109,7 @@ def test_interrupted_trial_is_failed_and_asked_again(tmp_path):
     assert trials[0].state == optuna.trial.TrialState.FAIL
     assert trials[1].state == optuna.trial.TrialState.WAITING
     assert trials[1].system_attrs["fixed_params"] == trials[0].params
+    assert counted_trials(study) == 0  # a cut-off trial does not count towards --trials
 
 
 def hpo_cli(*args, cwd):

@@ -139,7 +139,8 @@ def open_study(
             f"study {study_name!r} was made with other settings (stored, now): {diff}; "
             "rerun with the stored settings, or start a new study with --study-name"
         )
-    # A trial left RUNNING was cut off (Ctrl-C, a lost session): fail it and ask its point again.
+    # A trial left RUNNING was cut off (Ctrl-C, a lost session): fail it (without a "failure"
+    # reason, so it does not count as finished) and ask its point again.
     stale = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
     for trial in stale:
         study.tell(trial.number, state=optuna.trial.TrialState.FAIL)
@@ -254,7 +255,7 @@ def run_search(
             study.enqueue_trial(defaults, user_attrs={"env_defaults": True})
     lanes = Lanes(env, settings)
     batch = max((t.user_attrs.get("batch", 0) for t in study.get_trials(deepcopy=False)), default=0)
-    while (done := _finished(study)) < settings.trials:
+    while (done := counted_trials(study)) < settings.trials:
         batch += 1
         start, compile_before = time.perf_counter(), lanes.compile_s
         trials = [study.ask() for _ in range(min(settings.batch, settings.trials - done))]
@@ -277,8 +278,13 @@ def _env_values(env: Env, settings: SearchSettings, dims: list) -> dict[str, Any
     return {dim.name: values[dim.name] for dim in dims}
 
 
-def _finished(study: optuna.Study) -> int:
-    return sum(t.state.is_finished() for t in study.get_trials(deepcopy=False))
+def counted_trials(study: optuna.Study) -> int:
+    """Trials that count towards --trials: complete, or failed with a reason (not cut off)."""
+    return sum(
+        t.state == optuna.trial.TrialState.COMPLETE
+        or (t.state == optuna.trial.TrialState.FAIL and "failure" in t.user_attrs)
+        for t in study.get_trials(deepcopy=False)
+    )
 
 
 def _progress_line(
@@ -296,7 +302,7 @@ def _progress_line(
         f"trials {trials[0].number}-{trials[-1].number} | {groups} group(s) | "
         f"{time.perf_counter() - start:.1f} s ({compile_s:.1f} s compiling) | "
         f"batch best {batch_best}{f' ({failed} failed)' if failed else ''} | study best {best} | "
-        f"{_finished(study)} finished"
+        f"{counted_trials(study)} finished"
     )
 
 

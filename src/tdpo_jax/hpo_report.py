@@ -96,8 +96,9 @@ def write_outputs(
         "study_name": study_name,
         "search": settings.signature(),
         "dimensions": [dim._asdict() for dim in dims],
-        "finished_trials": sum(row["state"] in ("COMPLETE", "FAIL") for row in rows),
-        "failed_trials": sum(row["state"] == "FAIL" for row in rows),
+        "finished_trials": len(complete) + sum("failure" in row for row in rows),
+        "failed_trials": sum("failure" in row for row in rows),
+        "interrupted_trials": sum(row["state"] == "FAIL" and "failure" not in row for row in rows),
         "files": {name: str(out / name) for name in ("trials.json", "hpo_progress.png")},
     }
     defaults = [row for row in complete if row.get("env_defaults")]
@@ -159,7 +160,7 @@ def plot_progress(rows: list[dict[str, Any]], path: Path, title: str) -> None:
             if row.get("env_defaults"):
                 ax.scatter([row["number"]], [row["value"]], marker="*", s=150, color="k",
                            label="env defaults", zorder=3)  # fmt: skip
-    failed = sum(row["state"] == "FAIL" for row in rows)
+    failed = sum("failure" in row for row in rows)
     ax.set_title(f"{title}" + (f" ({failed} failed trials)" if failed else ""), fontsize=10)
     ax.set_xlabel("trial")
     ax.set_ylabel("objective: normalised discounted payoff")
