@@ -26,14 +26,16 @@ class HpoArgs:
     trials: int = 30
     """Finished trials the study should hold (a resumed study counts the ones it has)."""
     batch: int = 10
-    """Proposals per batch; batch × seeds lanes train as one compiled vmapped program."""
+    """Proposals per batch; batch × seeds lanes train as one compiled vmapped program (the
+    paper's Optuna runs: 10 proposals × 3 seeds a round, C.10.3)."""
     iterations: int = 100
     """TDPO iterations per trial (the budget every proposal gets)."""
     seeds: int = 3
     """Seeds per proposal, 0 … seeds−1, the same for every trial; the value is their mean."""
     space: tuple[str, ...] = ()
-    """Searched settings as NAME=LOW:HIGH or NAME=V1,V2,... (TDPOConfig fields are grouped
-    into one program per value). Default: discount, wasserstein_coef, trust_region_radius,
+    """Searched settings as NAME=LOW:HIGH or NAME=V1,V2,... (a batch's proposals are grouped by
+    their TDPOConfig values, one program per group; each value and group size compiles once).
+    Default: discount, wasserstein_coef, trust_region_radius,
     cg_damping, init_exploration_std and explorer_lr over a factor 10 either side of the env's."""
     set: tuple[str, ...] = ()
     """Fixed TDPO settings for every trial as NAME=VALUE (e.g. --set num_pairs=64)."""
