@@ -87,8 +87,8 @@ class SearchSettings:
             raise ValueError(f"last_k={self.last_k} must be in 1 … iterations={self.iterations}")
         if self.objective == "final" and self.last_k != 1:
             raise ValueError("last_k applies to objective 'best_last_k' only")
-        if self.eval_discount is not None and not 0.0 < self.eval_discount <= 1.0:
-            raise ValueError(f"eval_discount={self.eval_discount}; valid: 0 < γ ≤ 1")
+        if self.eval_discount is not None and not 0.0 < self.eval_discount < 1.0:
+            raise ValueError(f"eval_discount={self.eval_discount}; valid: 0 < γ < 1")
 
 
 def dimensions(env: Env, settings: SearchSettings) -> list[hpo_space.Dimension]:
