@@ -133,3 +133,18 @@ def test_cli_runs_a_tiny_search_and_rejects_bad_input(tmp_path):
     assert "python -m tdpo_jax.train --env pendulum --iterations 1 --cg-damping" in result.stdout
     assert (tmp_path / "db" / "h.db").is_file()
     assert json.loads((tmp_path / "out" / "best_config.json").read_text())["env"] == "pendulum"
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"trials": 0}, r"counts must be ≥ 1, got \{'trials': 0\}"),
+        ({"objective": "mean"}, "objective 'mean'; valid: 'final', 'best_last_k'"),
+        ({"objective": "best_last_k", "last_k": 3}, "last_k=3 must be in 1 … iterations=2"),
+        ({"last_k": 2}, "last_k applies to objective 'best_last_k' only"),
+        ({"eval_discount": 1.0}, "valid: 0 < γ < 1"),
+    ],
+)
+def test_bad_search_settings_are_clear_errors(changes, message):
+    with pytest.raises(ValueError, match=message):
+        settings(**changes).check()
