@@ -97,11 +97,11 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def _run(args: Any) -> None:
-    import jax
 
     from tdpo_jax import envs
     from tdpo_jax.config import for_env
     from tdpo_jax.run import run_training
+    from tdpo_jax.sharding import describe_devices, lane_mesh
 
     if args.iterations < 1 or args.chunk < 1:
         raise ValueError(f"--iterations {args.iterations} and --chunk {args.chunk} must be ≥ 1")
@@ -115,10 +115,8 @@ def _run(args: Any) -> None:
     config, hparams = for_env(env, **overrides)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = args.run_dir or Path("runs") / f"{args.env}-seed{args.seed}-{stamp}"
-    print(
-        f"tdpo_jax: env {args.env} on {jax.devices()[0].platform} "
-        f"({jax.devices()[0].device_kind}), run dir {run_dir}"
-    )
+    devices = describe_devices(lane_mesh(config.lane_devices).devices.flat)
+    print(f"tdpo_jax: env {args.env} on {devices}, run dir {run_dir}")
     print("config: " + json.dumps(dataclasses.asdict(config)))
     print("hparams: " + json.dumps(hparams._asdict()))
     run_training(
@@ -157,6 +155,8 @@ class SweepArgs:
     """Write the full result (every lane's payoff curve) to this JSON file."""
     x64: bool = False
     """Compute in float64."""
+    devices: int | None = None
+    """Local devices the lanes are split over (default: all of `jax.local_devices()`)."""
 
 
 def sweep_main(argv: list[str] | None = None) -> None:
@@ -180,7 +180,12 @@ def sweep_main(argv: list[str] | None = None) -> None:
             raise ValueError(f"--seeds {args.seeds} and --iterations {args.iterations} must be ≥ 1")
         env = envs.make(args.env)
         result = run_sweep(
-            env, grid, list(range(args.seeds)), args.iterations, **parse_env_options(args.set)
+            env,
+            grid,
+            list(range(args.seeds)),
+            args.iterations,
+            devices=args.devices,
+            **parse_env_options(args.set),
         )
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)

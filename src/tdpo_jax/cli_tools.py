@@ -64,6 +64,8 @@ class HpoArgs:
     """Environment config overrides as KEY=VALUE."""
     x64: bool = False
     """Compute in float64."""
+    devices: int | None = None
+    """Local devices each batch's lanes are split over (default: all)."""
 
 
 def hpo_main(argv: list[str] | None = None) -> None:
@@ -77,6 +79,7 @@ def hpo_main(argv: list[str] | None = None) -> None:
 
     from tdpo_jax import envs
     from tdpo_jax.hpo import SearchSettings, run_search
+    from tdpo_jax.sharding import describe_devices, lane_mesh
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)  # one line per batch is ours
     study_name = args.study_name or f"tdpo-{args.env}"
@@ -107,11 +110,12 @@ def hpo_main(argv: list[str] | None = None) -> None:
             sampler_seed=args.sampler_seed,
             enqueue_defaults=args.enqueue_defaults,
             out_dir=args.out_dir or Path("runs") / f"hpo-{study_name}",
+            devices=args.devices,
         )
         env = envs.make(args.env, **env_options)
         print(
-            f"tdpo_jax.hpo: {args.env} on {jax.devices()[0].platform} "
-            f"({jax.devices()[0].device_kind}); {args.batch} proposals × {args.seeds} seeds "
+            f"tdpo_jax.hpo: {args.env} on {describe_devices(lane_mesh(args.devices).devices.flat)}"
+            f"; {args.batch} proposals × {args.seeds} seeds "
             f"per batch, {args.iterations} iterations each"
         )
         run_search(env, settings, args.storage, study_name)

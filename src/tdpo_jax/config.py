@@ -52,6 +52,10 @@ class TDPOConfig:
     """Common-random-number initial states each coefficient is scored on (reference: 216/9 = 24)."""
     adaptive_exploration: bool = True
     """Adapt σ by one Adam step of REINFORCE per iteration (reference Explorer.update)."""
+    lane_devices: int = 1
+    """Local devices one run's DeVine and line-search rollouts are split over
+    (`sharding.vmap_lanes`; 1: one device). The reductions stay exact sums, added in another
+    order. Sweeps and HPO batches split their runs over devices instead and need 1 here."""
 
 
 class HParams(NamedTuple):
@@ -127,6 +131,7 @@ def validate(config: TDPOConfig, hparams: HParams) -> None:
             "≥ 2 (the smallest set is {1, 0})",
         ),
         ("line_search_states", config.line_search_states, config.line_search_states >= 1, "≥ 1"),
+        ("lane_devices", config.lane_devices, config.lane_devices >= 1, "≥ 1 local devices"),
         (
             "hidden_sizes",
             config.hidden_sizes,

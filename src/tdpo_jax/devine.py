@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import Env
 
+from tdpo_jax import sharding
 from tdpo_jax.config import HParams, TDPOConfig
 from tdpo_jax.policy import Params
 from tdpo_jax.rollout import rollout
@@ -106,11 +107,13 @@ def sample(
             window=window,
         )
 
-    return _paired_batch(run, base_keys, times, offsets, weights, config.branches_per_base)
+    lanes = sharding.vmap_lanes(run, config.lane_devices)
+    return _paired_batch(lanes, base_keys, times, offsets, weights, config.branches_per_base)
 
 
-def _paired_batch(run, base_keys, times, offsets, weights, k: int) -> DeVineBatch:
-    """N pairs from N/K base rollouts with K branch times each, all N + N/K lanes in one vmap.
+def _paired_batch(run_lanes, base_keys, times, offsets, weights, k: int) -> DeVineBatch:
+    """N pairs from N/K base rollouts with K branch times each, all N + N/K lanes in one vmap
+    (`run_lanes`: the vmapped rollout).
 
     Pair i = (b, k) uses base b = i // K: its perturbed run replays base b's initial state with
     the offset at t_i, and its advantage is that run's Q(t_i) minus base b's Q at the same t_i
@@ -119,7 +122,7 @@ def _paired_batch(run, base_keys, times, offsets, weights, k: int) -> DeVineBatc
     sequential T-step loop, not two); a perturbed lane repeats its own t_i K times.
     """
     num, num_base = times.shape[0], base_keys.shape[0]
-    lanes = jax.vmap(run)(
+    lanes = run_lanes(
         jnp.concatenate([base_keys, jnp.repeat(base_keys, k, axis=0)]),
         jnp.concatenate([times.reshape(num_base, k), jnp.repeat(times[:, None], k, axis=1)]),
         jnp.concatenate([jnp.zeros((num_base, offsets.shape[1]), offsets.dtype), offsets]),

@@ -29,7 +29,7 @@ import jax
 import numpy as np
 from brax.envs.base import Env
 
-from tdpo_jax import counter, hpo_report, hpo_space
+from tdpo_jax import counter, hpo_report, hpo_space, sharding
 from tdpo_jax.config import HParams, TDPOConfig, for_env
 from tdpo_jax.hpo_trial import Scoring, make_trial
 from tdpo_jax.sweep import stack_lanes
@@ -69,6 +69,7 @@ class SearchSettings:
     sampler_seed: int = 0
     enqueue_defaults: bool = True
     out_dir: Path = Path("runs/hpo")
+    devices: int | None = None  # local devices a batch's lanes are split over (None: all)
 
     def signature(self) -> dict[str, Any]:
         """The settings a resumed study must share (JSON-normalised)."""
@@ -154,6 +155,7 @@ class Lanes:
     def __init__(self, env: Env, settings: SearchSettings) -> None:
         self.env, self.settings = env, settings
         self.scoring = scoring(env, settings)
+        self.mesh = sharding.lane_mesh(settings.devices)
         self.compiled: dict[tuple[TDPOConfig, int], Any] = {}
         self.compile_s = 0.0
 
@@ -172,15 +174,17 @@ class Lanes:
         """
         seeds = list(range(self.settings.seeds)) if seeds is None else seeds
         points = [{"seed": seed, **p} for p in proposals for seed in seeds]
-        keys, hparams = stack_lanes(points, base)
+        lanes = stack_lanes(points, base)  # (keys, hparams), padded to a multiple of the devices
+        lanes = sharding.pad_lanes(lanes, sharding.padded_size(len(points), self.mesh.size))
         cache_key = (config, len(points))
         if cache_key not in self.compiled:
             start = time.perf_counter()
-            trial = make_trial(self.env, config, self.settings.iterations, self.scoring)
-            program = jax.jit(jax.vmap(trial)).lower(keys, hparams).compile()
+            trial = jax.vmap(make_trial(self.env, config, self.settings.iterations, self.scoring))
+            program = sharding.shard_lanes(trial, self.mesh).lower(*lanes).compile()
             self.compiled[cache_key] = program
             self.compile_s += time.perf_counter() - start
-        outputs = jax.device_get(self.compiled[cache_key](keys, hparams))
+        outputs = self.compiled[cache_key](*lanes)
+        outputs = jax.device_get(sharding.drop_padding(outputs, len(points)))
         shape = (len(proposals), len(seeds))
         scores = np.asarray(outputs.scores, np.float64).reshape(*shape, -1)
         per_seed = scores[..., -1] if self.settings.objective == "final" else scores.max(-1)

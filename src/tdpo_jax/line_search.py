@@ -14,6 +14,7 @@ import jax.numpy as jnp
 from brax.envs.base import Env
 from jax.flatten_util import ravel_pytree
 
+from tdpo_jax import sharding
 from tdpo_jax.config import HParams, TDPOConfig
 from tdpo_jax.policy import Params
 from tdpo_jax.rollout import rollout
@@ -66,7 +67,10 @@ def line_search(
         )
         return result.discounted_return
 
-    payoffs = jax.vmap(lambda c: jax.vmap(lambda k: score(c, k))(state_keys))(coefs)
+    def score_states(coef: jax.Array) -> jax.Array:  # [S], lanes over config.lane_devices
+        return sharding.vmap_lanes(lambda k: score(coef, k), config.lane_devices)(state_keys)
+
+    payoffs = jax.vmap(score_states)(coefs)
     best = select_coefficient(payoffs)
     info = LineSearchInfo(
         coefficients=coefs, payoffs=payoffs, best_index=best, best_coef=coefs[best]

@@ -22,6 +22,7 @@ from typing import Any
 import jax
 from brax.envs.base import Env
 
+from tdpo_jax import sharding
 from tdpo_jax.checkpoint import save_train_state
 from tdpo_jax.config import HParams, TDPOConfig
 from tdpo_jax.iteration import TrainState
@@ -66,7 +67,7 @@ def run_training(
     run_dir.mkdir(parents=True, exist_ok=True)
     metrics_path = run_dir / "metrics.jsonl"
     metrics_path.unlink(missing_ok=True)
-    device = jax.devices()[0]
+    devices = sharding.describe_devices(sharding.lane_mesh(config.lane_devices).devices.flat)
     (run_dir / "config.json").write_text(
         json.dumps(
             {
@@ -75,7 +76,7 @@ def run_training(
                 "seed": seed,
                 "config": dataclasses.asdict(config),
                 "hparams": hparams._asdict(),
-                "device": f"{device.platform}:{device.device_kind}",
+                "device": devices,
                 "x64": jax.config.jax_enable_x64,
             },
             indent=2,

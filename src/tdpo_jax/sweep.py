@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from brax.envs.base import Env
 
+from tdpo_jax import sharding
 from tdpo_jax.config import HParams, for_env
 from tdpo_jax.train import make_train
 
@@ -67,6 +68,7 @@ def run_sweep(
     grid: dict[str, list[float]],
     seeds: list[int],
     iterations: int,
+    devices: int | None = None,
     **settings: Any,
 ) -> dict[str, Any]:
     """Trains every grid point × seed in one jitted vmap and summarises each lane.
@@ -76,6 +78,7 @@ def run_sweep(
       grid: HParams field → values to try (the Cartesian product is taken).
       seeds: PRNG seeds, each run at every grid point.
       iterations: TDPO iterations per lane.
+      devices: local devices the lanes are split over (None: all; `sharding.run_lanes`).
       **settings: fixed TDPO settings (TDPOConfig or HParams fields) for all lanes.
     Returns:
       {"points": [{seed, setting..., initial/final/best payoff}], "compile_and_run_s", "lanes",
@@ -85,7 +88,9 @@ def run_sweep(
     points = grid_points(grid, seeds)
     keys, hparams = stack_lanes(points, base)
     start = time.perf_counter()
-    _, metrics = jax.jit(jax.vmap(make_train(config, env, iterations)))(keys, hparams)
+    mesh = sharding.lane_mesh(devices)
+    train = jax.vmap(make_train(config=config, env=env, num_iterations=iterations))
+    _, metrics = sharding.run_lanes(train, mesh, keys, hparams)
     payoff = np.asarray(jax.device_get(metrics.normalized_payoff))  # [lanes, iterations]
     elapsed = time.perf_counter() - start
     for point, curve in zip(points, payoff, strict=True):
@@ -100,7 +105,7 @@ def run_sweep(
         "iterations": iterations,
         "compile_and_run_s": elapsed,
         "payoff_curves": payoff.tolist(),
-        "device": str(jax.devices()[0].device_kind),
+        "device": sharding.describe_devices(mesh.devices.flat),
     }
 
 

@@ -1,0 +1,148 @@
+"""Placing batched work over the local devices: a 1-D `Mesh` whose one axis is the lane axis.
+
+Two kinds of batch, two tools:
+
+* Independent runs (the lanes of a sweep or of an HPO batch): `shard_lanes(batched_fn, mesh)` is
+  `jit(shard_map(batched_fn))` with every argument and output split on its leading (lane) axis.
+  Each device runs `batched_fn` on its own block and nothing is communicated, so every lane
+  computes exactly what it computes on one device.
+* The lanes of one run (DeVine rollouts, line-search candidates): `vmap_lanes(fn, devices)` is
+  `jax.vmap(fn)` with the lane axis constrained to the mesh (`NamedSharding`). XLA's partitioner
+  then places the rollouts on every device and turns the reductions that follow them (the means
+  over pairs in the advantages' statistics and the surrogate gradient, the Gauss–Newton sums of
+  the Wasserstein products) into all-reduces: the same sums, added in another order, so equal to
+  float rounding.
+
+A lane count that is not a multiple of the device count is padded with copies of the last lane
+and the copies' outputs are dropped: a copy is a valid input (a zero would not be: γ = 0, σ = 0),
+and it makes vmapped loops stop when the lane it copies stops, so no lane changes and the only
+cost is the copies' compute.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+LANE_AXIS = "lanes"
+"""The mesh axis name: the leading (batch) axis of every sharded argument."""
+
+Tree = TypeVar("Tree")
+
+
+def lane_mesh(num_devices: int | None = None) -> Mesh:
+    """A 1-D mesh over the first `num_devices` local devices (None: all of them).
+
+    Raises:
+      ValueError: num_devices is not in 1 … the number of local devices.
+    """
+    devices = jax.local_devices()
+    count = len(devices) if num_devices is None else num_devices
+    if not 1 <= count <= len(devices):
+        raise ValueError(
+            f"devices={num_devices} but this process has {len(devices)} local device(s) "
+            f"({describe_devices(devices)}); valid: 1 … {len(devices)}"
+        )
+    return Mesh(np.array(devices[:count]), (LANE_AXIS,))
+
+
+def describe_devices(devices: Sequence[jax.Device] | None = None) -> str:
+    """'platform:kind ×count' for each kind among `devices` (default: all local devices)."""
+    devices = jax.local_devices() if devices is None else list(devices)
+    kinds: dict[str, int] = {}
+    for device in devices:
+        name = f"{device.platform}:{device.device_kind}"
+        kinds[name] = kinds.get(name, 0) + 1
+    return ", ".join(f"{name} ×{count}" for name, count in kinds.items())
+
+
+def lane_count(tree: Any) -> int:
+    """The common leading-axis size of every leaf of `tree`.
+
+    Raises:
+      ValueError: the leaves disagree, or a leaf has no leading axis.
+    """
+    sizes = {np.shape(leaf)[0] if np.ndim(leaf) else None for leaf in jax.tree.leaves(tree)}
+    if len(sizes) != 1 or None in sizes:
+        raise ValueError(f"every argument needs the same leading lane axis, got sizes {sizes}")
+    return sizes.pop()
+
+
+def padded_size(lanes: int, num_devices: int) -> int:
+    """The smallest multiple of `num_devices` that holds `lanes` lanes."""
+    return num_devices * math.ceil(lanes / num_devices)
+
+
+def pad_lanes(tree: Tree, size: int) -> Tree:
+    """Every leaf's leading axis grown to `size` with copies of its last lane."""
+
+    def pad(leaf: jax.Array) -> jax.Array:
+        extra = size - leaf.shape[0]
+        if extra == 0:
+            return leaf
+        return jnp.concatenate([leaf, jnp.repeat(leaf[-1:], extra, axis=0)])
+
+    return jax.tree.map(pad, tree)
+
+
+def drop_padding(tree: Tree, lanes: int) -> Tree:
+    """Every leaf's first `lanes` lanes (the inverse of `pad_lanes`)."""
+    return jax.tree.map(lambda leaf: leaf[:lanes], tree)
+
+
+def shard_lanes(batched_fn: Callable[..., Any], mesh: Mesh) -> Any:
+    """`jit(shard_map(batched_fn))`: each device runs `batched_fn` on its block of lanes.
+
+    `batched_fn` maps arrays with a leading lane axis to outputs with the same lane axis (e.g.
+    `jax.vmap(make_train(...))`). The jitted program needs lane counts that are multiples of
+    `mesh.size` (`pad_lanes`); its outputs stay split over the devices. It can be `.lower(...)`ed
+    and compiled ahead of time like any jitted function.
+    """
+    lanes = PartitionSpec(LANE_AXIS)
+    # check_vma=False: the body never communicates, so JAX's varying-axes typing (which rejects a
+    # scan carry that starts replicated and becomes per-device) has nothing to protect here.
+    return jax.jit(
+        jax.shard_map(batched_fn, mesh=mesh, in_specs=lanes, out_specs=lanes, check_vma=False)
+    )
+
+
+def run_lanes(batched_fn: Callable[..., Any], mesh: Mesh, *args: Any) -> Any:
+    """`batched_fn(*args)` with its lanes split over `mesh`, padded as needed, padding dropped."""
+    lanes = lane_count(args)
+    outputs = shard_lanes(batched_fn, mesh)(*pad_lanes(args, padded_size(lanes, mesh.size)))
+    return drop_padding(outputs, lanes)
+
+
+def vmap_lanes(fn: Callable[..., Any], devices: int) -> Callable[..., Any]:
+    """`jax.vmap(fn)`, its lanes placed over the first `devices` local devices when devices > 1.
+
+    For the lanes of one run inside a jitted program: the lane axis of the arguments and of the
+    outputs is constrained to the mesh, and the partitioner splits the vmapped work (see the
+    module docstring). With devices = 1 it is exactly `jax.vmap(fn)`.
+    """
+    if devices == 1:
+        return jax.vmap(fn)
+    mesh = lane_mesh(devices)
+    if jax.sharding.get_abstract_mesh().manual_axes:
+        raise ValueError(
+            f"lane_devices={devices} splits one run's rollouts over devices, but this run is a "
+            "lane of a batch already split over devices (a sweep or an HPO batch); use "
+            "lane_devices=1 there"
+        )
+    placed = NamedSharding(mesh, PartitionSpec(LANE_AXIS))
+
+    def mapped(*args: Any) -> Any:
+        lanes = lane_count(args)
+        args = jax.lax.with_sharding_constraint(
+            pad_lanes(args, padded_size(lanes, devices)), placed
+        )
+        outputs = jax.lax.with_sharding_constraint(jax.vmap(fn)(*args), placed)
+        return drop_padding(outputs, lanes)
+
+    return mapped
