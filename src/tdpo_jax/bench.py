@@ -1,7 +1,8 @@
 """`python -m tdpo_jax.bench`: raw env ceilings, TDPO phase times and Brax PPO, in one run.
 
-Every figure is measured in this one process on one device, so the ratios (training over the raw
-env ceiling, TDPO over Brax PPO, S seeds over one) compare like with like (PERFORMANCE.md):
+Every figure is measured in this one process on one device (the `--devices` rows aside), so the
+ratios (training over the raw env ceiling, TDPO over Brax PPO, S seeds over one) compare like with
+like (PERFORMANCE.md):
 
 * raw env: a vmapped `lax.scan` of greedy policy steps, per env × solver setting × lane count;
   throughput = lanes·steps/time, latency = time per batched step;
@@ -10,6 +11,7 @@ env ceiling, TDPO over Brax PPO, S seeds over one) compare like with like (PERFO
   time, the training env_steps/s and its ratio to the raw ceiling at the sampling lane count
   (N + N/K: 2N for the reference's one base per pair);
 * S seeds vmapped as one sweep: env_steps/s against one seed;
+* with `--devices`, the sweep and one run on several local devices (`bench_devices`);
 * Brax PPO (`brax.training.agents.ppo`) env steps/s on the same env;
 * peak device memory where the backend reports it.
 Times are medians over `--repeats` runs after a warm-up call; compile time is separate.
@@ -221,9 +223,9 @@ def minutes_for_budget(compile_s: float, env_steps_per_s: float) -> float:
 
 
 def peak_memory_bytes() -> int | None:
-    """Peak device memory of this process, where the backend reports it (GPU; not CPU)."""
-    stats = jax.devices()[0].memory_stats() or {}
-    return stats.get("peak_bytes_in_use")
+    """Peak memory of the busiest local device, where the backend reports it (GPU; not CPU)."""
+    peaks = [(d.memory_stats() or {}).get("peak_bytes_in_use") for d in jax.local_devices()]
+    return max((p for p in peaks if p is not None), default=None)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -252,6 +254,10 @@ class BenchSettings:
     """K DeVine branches per base rollout (default 1, the reference; see TDPOConfig)."""
     seeds: int = 8
     """Seeds vmapped together in the sweep measurement (compared with 1 seed; 1 skips it)."""
+    devices: tuple[int, ...] = ()
+    """Device counts the sweep section also runs on (e.g. --devices 1 2 4 8; one device is always
+    the baseline): a sweep of --seeds seeds per device, and one run with its rollouts split
+    (`bench_devices`). Empty: none."""
     repeats: int = 3
     """Timed repeats after the warm-up call; the median is reported."""
     ppo_lanes: int = 1024
@@ -290,9 +296,11 @@ def run_bench(
     from tdpo_jax.cli import parse_env_options
 
     env_overrides = parse_env_options(settings.env_option)
-    device = jax.devices()[0]
+    from tdpo_jax.sharding import describe_devices
+
     result: dict[str, Any] = {
-        "device": f"{device.platform}:{device.device_kind}",
+        "device": describe_devices(jax.local_devices()[:1]),
+        "local_devices": describe_devices(),
         "jax": jax.__version__,
         "settings": {
             k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(settings).items()
@@ -300,6 +308,7 @@ def run_bench(
         "raw": [],
         "tdpo": [],
         "sweep": [],
+        "devices": [],
         "ppo": [],
     }
     for name in settings.envs:
@@ -362,6 +371,8 @@ def _measure_env(
         save(result)
 
     def measure_sweep(label: str, overrides: dict[str, Any]) -> None:
+        if settings.devices:
+            measure_devices(label, overrides)
         if settings.seeds == 1:
             return
         # S seeds are one vmapped iteration; one seed is the plain iteration, timed here
@@ -383,6 +394,17 @@ def _measure_env(
         log(f"sweep {name} [{label}]: {settings.seeds} seeds, iteration {row['iteration_s']:.3g} s")
         save(result)
 
+    def measure_devices(label: str, overrides: dict[str, Any]) -> None:
+        from tdpo_jax import bench_devices as scaling
+
+        counts = scaling.device_counts(settings.devices)
+        rows = scaling.sweep_over_devices(
+            name, overrides, tdpo, settings.seeds, counts, settings.repeats
+        ) + scaling.one_run_over_devices(name, overrides, tdpo, counts, settings.repeats)
+        result["devices"] += [{**row, "solver": label} for row in rows]
+        log(f"devices {name} [{label}]: {counts} device(s)")
+        save(result)
+
     def measure_ppo(label: str, overrides: dict[str, Any]) -> None:
         horizon = settings.horizon or env.tdpo_defaults["horizon"]
         row = brax_ppo(name, overrides, settings.ppo_lanes, horizon)
@@ -401,7 +423,8 @@ def _measure_env(
 
 def format_tables(result: dict[str, Any]) -> str:
     """The bench result as plain-text tables."""
-    lines = [f"device {result['device']}, jax {result['jax']}", "", "raw env"]
+    lines = [f"device {result['device']} (local: {result['local_devices']}), jax {result['jax']}"]
+    lines += ["", "raw env"]
     lines.append(f"{'env':<18}{'solver':>8}{'lanes':>8}{'steps/s':>12}{'µs/step':>10}")
     for r in result["raw"]:
         lines.append(
@@ -426,6 +449,10 @@ def format_tables(result: dict[str, Any]) -> str:
                 f"steps/s, iteration {r['iteration_s']:.4g} s, 500M env steps in "
                 f"{r['minutes_for_paper_budget']:.3g} min (extrapolated, compile included)"
             )
+    if result["devices"]:
+        from tdpo_jax.bench_devices import format_rows
+
+        lines += ["", *format_rows(result["devices"])]
     for r in result["ppo"]:
         lines.append(
             f"Brax PPO {r['env']} [{r['solver']}] {r['lanes']} lanes: "

@@ -220,6 +220,9 @@ def bench_main(argv: list[str] | None = None) -> None:
     bad = {name: n for name, n in {**bad, "lanes": min(args.lanes, default=0)}.items() if n < 1}
     if bad:
         problems.append(f"counts must be ≥ 1, got {bad}")
+    local = jax.local_device_count()
+    if any(not 1 <= count <= local for count in args.devices):
+        problems.append(f"--devices {list(args.devices)}: valid counts are 1 … {local} (local)")
     from tdpo_jax.bench import SOLVER_LABELS
 
     for flag, given in (("--solvers", args.solvers), ("--train-solvers", args.train_solvers)):

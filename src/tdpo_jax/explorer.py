@@ -32,8 +32,10 @@ def reinforce_loss(log_std: jax.Array, offsets: jax.Array, advantages: jax.Array
     """The reference's REINFORCE objective on the perturbations ε [N, act] with advantages [N]."""
 
     def log_prob(ls: jax.Array) -> jax.Array:
-        std = jnp.exp(ls)
-        return jnp.sum(-0.5 * (offsets / std) ** 2 - ls - 0.5 * jnp.log(2 * jnp.pi), axis=-1)
+        # ε·exp(−log σ), not ε/σ: XLA rewrites a/exp(b) as a·exp(−b) in a one-device compile but
+        # not always in a multi-device one, which would change a sharded sweep's bits.
+        scaled = offsets * jnp.exp(-ls)
+        return jnp.sum(-0.5 * scaled**2 - ls - 0.5 * jnp.log(2 * jnp.pi), axis=-1)
 
     ratio = jnp.exp(log_prob(log_std) - jax.lax.stop_gradient(log_prob(log_std)))
     return -jnp.mean(advantages * ratio)

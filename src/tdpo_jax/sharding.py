@@ -4,8 +4,14 @@ Two kinds of batch, two tools:
 
 * Independent runs (the lanes of a sweep or of an HPO batch): `shard_lanes(batched_fn, mesh)` is
   `jit(shard_map(batched_fn))` with every argument and output split on its leading (lane) axis.
-  Each device runs `batched_fn` on its own block and nothing is communicated, so every lane
-  computes exactly what it computes on one device.
+  Each device runs the one-device program `batched_fn` on its own block of lanes and nothing is
+  communicated, so a lane gets the bits that one device gives it in a batch of the block's size.
+  Those equal the bits of the whole batch on one device wherever XLA emits the same arithmetic
+  for both batch sizes. A block of one lane does not: XLA drops the size-1 batch axis and emits
+  the reductions differently (measured on XLA:CPU: 1-ulp differences in CG's dot products, as
+  between one lane run alone and the same lane in a batch of 3 on one device). So a batch of
+  ≥ 2 lanes is padded to ≥ 2 lanes per device; blocks of 2 … 16 lanes gave the whole batch's
+  bits (tests/sharded_checks.py; the bench's device rows check it on each machine).
 * The lanes of one run (DeVine rollouts, line-search candidates): `vmap_lanes(fn, devices)` is
   `jax.vmap(fn)` with the lane axis constrained to the mesh (`NamedSharding`). XLA's partitioner
   then places the rollouts on every device and turns the reductions that follow them (the means
@@ -13,10 +19,10 @@ Two kinds of batch, two tools:
   the Wasserstein products) into all-reduces: the same sums, added in another order, so equal to
   float rounding.
 
-A lane count that is not a multiple of the device count is padded with copies of the last lane
-and the copies' outputs are dropped: a copy is a valid input (a zero would not be: γ = 0, σ = 0),
-and it makes vmapped loops stop when the lane it copies stops, so no lane changes and the only
-cost is the copies' compute.
+A lane count that is not a multiple of the device count (or leaves a device one lane) is padded
+with copies of the last lane and the copies' outputs are dropped: a copy is a valid input (a zero
+would not be: γ = 0, σ = 0), and it makes vmapped loops stop when the lane it copies stops, so no
+lane changes and the only cost is the copies' compute.
 """
 
 from __future__ import annotations
@@ -75,8 +81,10 @@ def lane_count(tree: Any) -> int:
 
 
 def padded_size(lanes: int, num_devices: int) -> int:
-    """The smallest multiple of `num_devices` that holds `lanes` lanes."""
-    return num_devices * math.ceil(lanes / num_devices)
+    """Lanes after padding: a multiple of `num_devices` with at least 2 lanes per device once
+    there are 2 lanes (a block of one lane compiles to other arithmetic: see the module doc)."""
+    block = math.ceil(lanes / num_devices)
+    return num_devices * (max(block, 2) if lanes >= 2 else block)
 
 
 def pad_lanes(tree: Tree, size: int) -> Tree:
@@ -94,6 +102,13 @@ def pad_lanes(tree: Tree, size: int) -> Tree:
 def drop_padding(tree: Tree, lanes: int) -> Tree:
     """Every leaf's first `lanes` lanes (the inverse of `pad_lanes`)."""
     return jax.tree.map(lambda leaf: leaf[:lanes], tree)
+
+
+def place_lanes(tree: Tree, mesh: Mesh) -> Tree:
+    """`tree` moved onto `mesh`, every leaf split on its leading (lane) axis (a multiple of
+    `mesh.size`): what `shard_lanes` programs take, placed ahead of time so that a timed call
+    moves no data."""
+    return jax.device_put(tree, NamedSharding(mesh, PartitionSpec(LANE_AXIS)))
 
 
 def shard_lanes(batched_fn: Callable[..., Any], mesh: Mesh) -> Any:
