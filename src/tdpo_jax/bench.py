@@ -132,21 +132,23 @@ def tdpo_phases(env_name: str, overrides: dict, settings: dict, repeats: int) ->
     state = init_train_state(config, env, jax.random.PRNGKey(0), hparams)
     key = jax.random.PRNGKey(2)
 
-    sample = jax.jit(lambda p, s, k: devine.sample(env, p, s, k, config, hparams))
-    t_sample = timed(sample, state.params, state.explorer.log_std, key, repeats=repeats)
-    batch = sample(state.params, state.explorer.log_std, key)
-
-    with jax.default_matmul_precision("highest"):  # as make_iteration runs it
+    # Every phase is traced under the matmul precision that make_iteration runs the whole
+    # iteration with, so the phases add up to the iteration (the rollouts' policy matmuls, and
+    # MJX's physics, would otherwise run in TF32 on a GPU here and in full float32 there).
+    with jax.default_matmul_precision("highest"):
+        sample = jax.jit(lambda p, s, k: devine.sample(env, p, s, k, config, hparams))
+        t_sample = timed(sample, state.params, state.explorer.log_std, key, repeats=repeats)
+        batch = sample(state.params, state.explorer.log_std, key)
         solve = jax.jit(lambda p, b: solve_direction(p, b, config, hparams))
         t_solve = timed(solve, state.params, batch, repeats=repeats)
         _, direction, info = solve(state.params, batch)
-    alpha = max_step_scale(info.xAx, hparams)
-    search = jax.jit(lambda p, d, a, k: line_search(env, p, d, a, k, config, hparams))
-    t_search = timed(search, state.params, direction, alpha, key, repeats=repeats)
-    update = jax.jit(
-        lambda e, b: explorer.update_explorer(e, b.offset, b.advantage, hparams.explorer_lr)
-    )
-    t_update = timed(update, state.explorer, batch, repeats=repeats)
+        alpha = max_step_scale(info.xAx, hparams)
+        search = jax.jit(lambda p, d, a, k: line_search(env, p, d, a, k, config, hparams))
+        t_search = timed(search, state.params, direction, alpha, key, repeats=repeats)
+        update = jax.jit(
+            lambda e, b: explorer.update_explorer(e, b.offset, b.advantage, hparams.explorer_lr)
+        )
+        t_update = timed(update, state.explorer, batch, repeats=repeats)
     iteration = jax.jit(make_iteration(config, env))
     t_iteration = timed(iteration, state, hparams, repeats=repeats)
     per_iteration = steps_per_iteration(config, env.action_size)
