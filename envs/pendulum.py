@@ -70,6 +70,7 @@ def pendulum_tdpo_defaults(
     return {
         "horizon": horizon,
         "discount": discount,
+        "payoff_discount": discount,
         **scaled_tdpo_defaults(action_scale=action_scale, reward_scale=reward_scale),
         "num_pairs": NUM_PAIRS,
         "window": max(1, round(PERTURBATION_WINDOW_S / dt)),

@@ -52,6 +52,10 @@ class TDPOConfig:
     """Common-random-number initial states each coefficient is scored on (reference: 216/9 = 24)."""
     adaptive_exploration: bool = True
     """Adapt σ by one Adam step of REINFORCE per iteration (reference Explorer.update)."""
+    payoff_discount: float | None = None
+    """γ of the logged normalised payoff: the env's own metric when it trains with another γ
+    (e.g. the stand-up pendulums train at 0.95 and are scored at 0.99). None: `discount`. Not a
+    training setting; static because it is the env's constant."""
 
 
 class HParams(NamedTuple):
@@ -120,6 +124,12 @@ def validate(config: TDPOConfig, hparams: HParams) -> None:
             "'reference' or 'coverage'",
         ),
         ("cg_max_iterations", config.cg_max_iterations, config.cg_max_iterations >= 1, "≥ 1"),
+        (
+            "payoff_discount",
+            config.payoff_discount,
+            config.payoff_discount is None or 0.0 < config.payoff_discount < 1.0,
+            "None or 0 < payoff_discount < 1",
+        ),
         (
             "line_search_num_coefs",
             config.line_search_num_coefs,

@@ -29,7 +29,7 @@ class DeVineBatch(NamedTuple):
     offset: jax.Array  # [N, act]  ε, the perturbation (explorer data)
     branch_time: jax.Array  # [N]  t_i
     sample_weight: jax.Array  # [N]  1 (reference); N·γ^{t_i} (coverage, Theorem 3.1)
-    base_discounted_return: jax.Array  # [N]  η of the base trajectories
+    base_discounted_return: jax.Array  # [N]  η of the base trajectories (at payoff_discount)
     base_undiscounted_return: jax.Array  # [N]
     base_steps: jax.Array  # [N]  steps before done (reference: done_steps); 0 for a shared base
     # after its first pair, so the sum counts each base trajectory once
@@ -104,6 +104,7 @@ def sample(
             branch_time=branch_time,
             offset=offset,
             window=window,
+            payoff_discount=config.payoff_discount,
         )
 
     return _paired_batch(run, base_keys, times, offsets, weights, config.branches_per_base)

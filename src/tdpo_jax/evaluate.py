@@ -67,6 +67,16 @@ def evaluate_policy(
     return stats
 
 
+def env_metric(env: Env) -> tuple[int | None, float | None]:
+    """(T, γ) of an env's own payoff metric, from its `tdpo_defaults` (None where it has none).
+
+    γ is `payoff_discount` where the env trains with another discount than it is scored with (the
+    stand-up pendulums train at 0.95 and are scored at Table 3's 0.99), else `discount`.
+    """
+    defaults = getattr(env, "tdpo_defaults", {})
+    return defaults.get("horizon"), defaults.get("payoff_discount", defaults.get("discount"))
+
+
 @functools.partial(jax.jit, static_argnums=(0, 1))
 def _batched_rollout(
     env: Env, horizon: int, params: Params, keys: jax.Array, discount: jax.Array
@@ -162,7 +172,8 @@ class EvaluateArgs:
     horizon: int | None = None
     """Rollout length T (default: the env's tdpo_defaults['horizon'])."""
     discount: float | None = None
-    """Discount γ of the payoff (default: the env's tdpo_defaults['discount'])."""
+    """Discount γ of the payoff (default: the env's metric, `env_metric`: its tdpo_defaults'
+    payoff_discount, else discount)."""
     json: Path | None = None
     """Write the results as JSON here."""
     plot: Path | None = None
@@ -205,9 +216,9 @@ def _run(args: EvaluateArgs) -> dict[str, Any]:
             f"policy maps {obs_size} → {action_size} but {args.env} has observation size "
             f"{env.observation_size} and action size {env.action_size}"
         )
-    defaults = getattr(env, "tdpo_defaults", {})
-    horizon = args.horizon or defaults.get("horizon")
-    discount = args.discount if args.discount is not None else defaults.get("discount")
+    metric_horizon, metric_discount = env_metric(env)
+    horizon = args.horizon or metric_horizon
+    discount = args.discount if args.discount is not None else metric_discount
     if horizon is None or discount is None:
         raise ValueError(f"{args.env} has no tdpo_defaults: pass --horizon and --discount")
     if horizon < 1 or not 0.0 < discount <= 1.0:

@@ -40,7 +40,8 @@ class TrainState(NamedTuple):
 class IterationMetrics(NamedTuple):
     """Per-iteration diagnostics (reference TensorBoard names in comments)."""
 
-    normalized_payoff: jax.Array  # []  (1−γ)/(1−γ^T)·mean η_base (reference: reward)
+    normalized_payoff: jax.Array  # []  (1−γ_p)/(1−γ_p^T)·mean η_base at γ_p = payoff_discount
+    # (default γ; the env's own metric, as `evaluate` scores it) (reference: reward)
     undiscounted_return: jax.Array  # []  mean Σ_t r_t of the base runs (monitor.csv r)
     exploration_std: jax.Array  # [act]  σ used for this iteration's samples
     advantage_mean: jax.Array  # []
@@ -143,8 +144,13 @@ def make_iteration(
         env_steps = counter.add(state.env_steps, increment)
         counted_steps = counter.add(state.counted_steps, jnp.sum(batch.base_steps))
         step = coef * alpha
+        # The logged payoff is the env's metric, whose γ may differ from the training γ.
+        payoff_discount = (
+            hparams.discount if config.payoff_discount is None else config.payoff_discount
+        )
         metrics = IterationMetrics(
-            normalized_payoff=scale_norm * jnp.mean(batch.base_discounted_return),
+            normalized_payoff=normalizer(payoff_discount, config.horizon)
+            * jnp.mean(batch.base_discounted_return),
             undiscounted_return=jnp.mean(batch.base_undiscounted_return),
             exploration_std=jnp.exp(log_std),
             advantage_mean=jnp.mean(batch.advantage),

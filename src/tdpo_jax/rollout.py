@@ -19,7 +19,7 @@ from tdpo_jax.policy import Params, apply_policy
 class RolloutResult(NamedTuple):
     """Per-rollout outputs (add a leading batch axis under vmap)."""
 
-    discounted_return: jax.Array  # []  η = Σ_{t<T} γ^t r_t
+    discounted_return: jax.Array  # []  η = Σ_{t<T} γ_p^t r_t, γ_p = payoff_discount (default γ)
     undiscounted_return: jax.Array  # []  Σ_{t<T} r_t
     branch_return: jax.Array  # [] or [K]  Q = Σ_{t≥t_b} γ^{t−t_b} r_t, from the branch time
     steps: jax.Array  # []  steps before `done` (reference: done_steps)
@@ -48,6 +48,7 @@ def rollout(
     branch_time: jax.Array | int = 0,
     offset: jax.Array | None = None,
     window: int = 0,
+    payoff_discount: jax.Array | float | None = None,
 ) -> RolloutResult:
     """Rolls out μ_θ for `horizon` steps from `env.reset(reset_key)`.
 
@@ -62,6 +63,8 @@ def rollout(
         records are [K, L, ·], and the offset applies in the window of the first.
       offset: [act] added to the action for t_b ≤ t < t_b + window; None means greedy.
       window: L, static length of the perturbation window and of the recorded window.
+      payoff_discount: γ_p of `discounted_return` when the env's payoff metric uses another γ
+        than training (None: `discount`); `branch_return` always uses `discount`.
     Returns:
       A `RolloutResult`.
     """
@@ -70,6 +73,7 @@ def rollout(
     action_size = env.action_size
     offset = jnp.zeros((action_size,), dtype) if offset is None else offset
     discount = jnp.asarray(discount, dtype)
+    payoff_discount = discount if payoff_discount is None else jnp.asarray(payoff_discount, dtype)
     branch_time = jnp.asarray(branch_time, jnp.int32)
     times = jnp.atleast_1d(branch_time)  # [K]
     num_branches = times.shape[0]
@@ -107,7 +111,7 @@ def rollout(
         new = _Carry(
             state=next_state,
             alive=carry.alive * (1.0 - next_state.done.astype(dtype)),
-            discounted_return=carry.discounted_return + discount ** t.astype(dtype) * reward,
+            discounted_return=carry.discounted_return + payoff_discount ** t.astype(dtype) * reward,
             undiscounted_return=carry.undiscounted_return + reward,
             branch_return=carry.branch_return + branch_weight * reward,
             steps=carry.steps + (carry.alive > 0).astype(jnp.int32),
