@@ -45,6 +45,20 @@ PERTURBATION_WINDOW_S = 0.05
 NUM_PAIRS = 128
 CG_DAMPING = 0.01
 
+# Stand-up family only (issue 9; the module docstring has the measurements): TDPO trains with the
+# discount of a 1 s time constant, γ = 1 − dt/τ (0.95 at 20 Hz, 0.99 at 100 Hz, 0.998 at 500 Hz)
+# and is scored with Table 3's γ (payoff_discount), and C₂ is 10× below the C.9 value.
+TRAINING_TIME_CONSTANT_S = 1.0
+STAND_UP_WASSERSTEIN_COEF = 12.5
+STAND_UP_LINE_SEARCH_STATES = 8
+
+
+def training_discount(dt: float, time_constant: float = TRAINING_TIME_CONSTANT_S) -> float:
+    """γ = 1 − dt/τ: the discount whose horizon 1/(1−γ) is τ seconds of control steps."""
+    if not 0.0 < dt < time_constant:
+        raise ValueError(f"need 0 < dt < time_constant, got dt={dt}, time_constant={time_constant}")
+    return 1.0 - dt / time_constant
+
 
 def pendulum_tdpo_defaults(
     *,
@@ -108,7 +122,8 @@ class PendulumConfig:
     action_delay: int = 0
     """d (E5): the torque applied at step t is the one commanded at step t − d."""
     discount: float = 0.99
-    """γ recommended to the trainer (Table 3: 0.99 / 0.998 / 0.9996); used by tdpo_defaults only."""
+    """γ of the env's payoff metric (Table 3: 0.99 / 0.998 / 0.9996; tdpo_defaults'
+    payoff_discount, what `tdpo_jax.evaluate` scores with). TDPO trains with `training_discount`."""
 
     def __post_init__(self) -> None:
         if self.reward_every < 1 or self.action_delay < 0 or self.episode_length < 1:
@@ -247,6 +262,18 @@ class Pendulum(PendulumFamily):
         held = (held + reward) / self._config.payment_discount
         pay = (step % k == 0) | last
         return jnp.where(pay, held, 0.0), jnp.where(pay, 0.0, held)
+
+    @property
+    def tdpo_defaults(self) -> dict[str, Any]:
+        """The family's C.9 defaults with the stand-up training discount and C₂ (module docstring):
+        `discount` = 1 − dt/1 s, `payoff_discount` = Table 3's γ, `wasserstein_coef` = 12.5 and
+        `line_search_states` = 8."""
+        return {
+            **super().tdpo_defaults,
+            "discount": training_discount(self._config.dt),
+            "wasserstein_coef": STAND_UP_WASSERSTEIN_COEF,
+            "line_search_states": STAND_UP_LINE_SEARCH_STATES,
+        }
 
     def tdpo_scales(self) -> tuple[float, float]:
         """(β, α) = (torque limit, STAND_UP_REWARD_GAP); see the class docstring."""

@@ -2,8 +2,9 @@
 
     python experiments/pendulum_diagnostics.py --out experiments/results/pendulum_diagnostics.json
 
-For a policy θ (the initial one, and the plateau policy a γ = 0.99 run reaches) and each training
-discount γ, all other settings the env's defaults:
+For a policy θ (the initial one; the plateau policy a run with the old defaults, γ 0.99 and C₂ 125,
+reaches; and the policy of the new defaults) and each training discount γ, all other settings the
+env's defaults:
   * antithetic DeVine pairs: one branch (t, ε) run with +ε and −ε gives Â₊, Â₋. The odd part
     (Â₊ − Â₋)/2 is what the surrogate's linear model can explain, the even part (Â₊ + Â₋)/2 is
     what it cannot. Their RMS ratio is the non-linearity at that σ: for a smooth return it falls
@@ -30,8 +31,9 @@ from jax.flatten_util import ravel_pytree
 
 from tdpo_jax import devine, envs
 from tdpo_jax.config import HParams, TDPOConfig, for_env
+from tdpo_jax.envs.pendulum_dynamics import angle_normalize
 from tdpo_jax.iteration import init_train_state
-from tdpo_jax.rollout import rollout
+from tdpo_jax.rollout import record_trajectory, rollout
 from tdpo_jax.surrogate import surrogate
 from tdpo_jax.train import make_train
 
@@ -119,6 +121,25 @@ def gradient_stats(
     }
 
 
+def behaviour(env, params, horizon: int) -> dict[str, float]:
+    """What a policy does from 256 initial states: upright at the end, still spinning, score."""
+    states = jax.random.split(jax.random.PRNGKey(0), AUTODIFF_STATES)
+    traj, _ = jax.jit(jax.vmap(lambda k: record_trajectory(env, params, k, horizon)))(states)
+    theta = angle_normalize(traj.pipeline_state.theta[:, -horizon // 10 :])
+    speed = jnp.abs(traj.pipeline_state.theta_dot[:, -horizon // 10 :])
+    upright = jnp.all(jnp.abs(theta) < 0.2, axis=1)
+    spinning = jnp.mean(speed, axis=1) > 3.0
+    gamma = env.tdpo_defaults.get("payoff_discount", env.tdpo_defaults["discount"])
+    weights = gamma ** jnp.arange(horizon)
+    payoff = (1 - gamma) / (1 - gamma**horizon) * traj.reward @ weights
+    return {
+        "upright_at_end": float(jnp.mean(upright)),
+        "spinning_at_end": float(jnp.mean(spinning)),
+        "payoff_mean": float(jnp.mean(payoff)),
+        "payoff_upright_mean": float(jnp.sum(payoff * upright) / jnp.maximum(1, jnp.sum(upright))),
+    }
+
+
 def measure(env_name: str, params, label: str, seed: int) -> list[dict[str, Any]]:
     """One row per training discount at the policy `params`."""
     env = envs.make(env_name)
@@ -126,8 +147,10 @@ def measure(env_name: str, params, label: str, seed: int) -> list[dict[str, Any]
     for gamma in DISCOUNTS:
         config, hparams = for_env(env, discount=gamma)
         hparams = HParams(*(jnp.asarray(h) for h in hparams))
+        config = dataclasses.replace(config, payoff_discount=None)
         keys = jax.random.split(jax.random.PRNGKey(1000 + seed), 2)
         row: dict[str, Any] = {"policy": label, "discount": gamma}
+        row.update(behaviour(env, params, config.horizon))
         sigma0 = float(hparams.init_exploration_std)
         for factor in SIGMA_FACTORS:
             stats = antithetic_stats(env, params, config, hparams, keys[0], sigma0 * factor)
@@ -138,10 +161,15 @@ def measure(env_name: str, params, label: str, seed: int) -> list[dict[str, Any]
     return rows
 
 
-def plateau_policy(env_name: str, iterations: int, seed: int, discount: float):
-    """The policy a run at `discount` (other settings: env defaults) reaches after `iterations`."""
+# The settings before issue 9 (γ 0.99 = Table 3's, C.9's C₂) and the env's current defaults.
+OLD_DEFAULTS = {"discount": 0.99, "wasserstein_coef": 125.0}
+NEW_DEFAULTS: dict[str, float] = {}
+
+
+def trained_policy(env_name: str, iterations: int, seed: int, settings: dict[str, float]):
+    """The policy a run with `settings` (others: env defaults) reaches after `iterations`."""
     env = envs.make(env_name)
-    config, hparams = for_env(env, discount=discount)
+    config, hparams = for_env(env, **settings)
     hparams = HParams(*(jnp.asarray(h) for h in hparams))
     state, _ = jax.jit(make_train(config, env, iterations))(jax.random.PRNGKey(seed), hparams)
     return state.params
@@ -158,10 +186,9 @@ def main() -> None:
     config, hparams = for_env(env)
     initial = init_train_state(config, env, jax.random.PRNGKey(args.seed), hparams).params
     rows = measure(args.env, initial, "initial", args.seed)
-    for discount in (0.99, 0.95):
-        params = plateau_policy(args.env, args.plateau_iterations, args.seed, discount)
-        label = f"trained_gamma{discount}_{args.plateau_iterations}it"
-        rows += measure(args.env, params, label, args.seed)
+    for name, settings in (("old", OLD_DEFAULTS), ("new", NEW_DEFAULTS)):
+        params = trained_policy(args.env, args.plateau_iterations, args.seed, settings)
+        rows += measure(args.env, params, f"{name}_defaults_{args.plateau_iterations}it", args.seed)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     result = {"env": args.env, "seed": args.seed, "rows": rows,
               "device": "2-core CPU of the dev machine (shared)"}  # fmt: skip
