@@ -13,15 +13,21 @@ from tdpo_jax.iteration import init_train_state, make_iteration
 from tdpo_jax.policy import init_policy
 from tdpo_jax.rollout import rollout
 
-SMALL = dict(num_pairs=8, window=2, line_search_states=3, init_exploration_std=0.3,
-             wasserstein_coef=1.0, trust_region_radius=100.0)  # fmt: skip
+# No line search and a short CG: the logged payoff does not depend on them, and it compiles fast.
+SMALL = dict(num_pairs=8, window=2, line_search=False, cg_max_iterations=2,
+             init_exploration_std=0.3, wasserstein_coef=1.0, trust_region_radius=100.0)  # fmt: skip
 
 
-def first_metrics(env, **settings):
+def first_metrics(env, discounts, **settings):
+    """Metrics of the first iteration for each training γ in `discounts` (one compile)."""
     config, hparams = for_env(env, **settings)
-    hparams = jax.tree.map(jnp.asarray, hparams)
-    state = init_train_state(config, env, jax.random.PRNGKey(0), hparams)
-    return jax.jit(make_iteration(config, env))(state, hparams)[1]
+    iteration = jax.jit(make_iteration(config, env))
+    metrics = []
+    for discount in discounts:
+        lane = jax.tree.map(jnp.asarray, hparams._replace(discount=discount))
+        state = init_train_state(config, env, jax.random.PRNGKey(0), lane)
+        metrics.append(iteration(state, lane)[1])
+    return metrics
 
 
 def test_logged_payoff_uses_the_payoff_discount_not_the_training_one():
@@ -29,9 +35,8 @@ def test_logged_payoff_uses_the_payoff_discount_not_the_training_one():
         env = SmoothOscillator(horizon=15, fixed_init=False)
         # The base rollouts do not depend on γ (greedy, same reset keys), so training at 0.9 and
         # logging at 0.97 must log exactly what training and logging at 0.97 logs.
-        mixed = first_metrics(env, **SMALL, discount=0.9, payoff_discount=0.97)
-        plain = first_metrics(env, **SMALL, discount=0.97)
-        other = first_metrics(env, **SMALL, discount=0.9)
+        (mixed,) = first_metrics(env, [0.9], **SMALL, payoff_discount=0.97)
+        plain, other = first_metrics(env, [0.97, 0.9], **SMALL)
         np.testing.assert_allclose(mixed.normalized_payoff, plain.normalized_payoff, rtol=1e-12)
         assert abs(float(mixed.normalized_payoff - other.normalized_payoff)) > 1e-3
         # ... while the advantages are the training γ's.
