@@ -6,6 +6,15 @@ earlier, clipped to ±max_torque; the cost wrap(θ)² + 0.1 θ̇² + 0.001 u² i
 state; then the semi-implicit Euler step of `pendulum_dynamics`. The reward is −cost, **not**
 multiplied by dt, so the 5x / 25x variants' returns are about 5x / 25x larger. With
 `reward_every = k` those rewards are held back and paid every k steps (E6).
+
+TDPO defaults (`tdpo_defaults`; measurements and sweeps in `pendulum_defaults`' docstring): the
+stand-up pendulums train with the discount of a 1 s horizon, γ = 1 − dt/1 s (0.5 s once the delay
+reaches 0.15 s), and are scored with Table 3's γ (`payoff_discount`); with C.9's C₂ = 125 and
+γ = 0.99 TDPO stalls near −3.6 because over ~100 steps the swing-up's return jumps with small
+torque changes and the DeVine gradient is noise (SNR 0.014). With γ 0.95, C₂ 12.5 and 8
+line-search states `pendulum` reaches −1.246 ± 0.005 (8 seeds, 1.5·10⁷ env steps; Brax PPO
+−1.269 ± 0.005). Reference behaviour: `--discount 0.99 --wasserstein-coef 125
+--line-search-states 24`.
 """
 
 from __future__ import annotations
@@ -18,7 +27,11 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State
 
-from tdpo_jax.envs.base import scaled_tdpo_defaults
+from tdpo_jax.envs.pendulum_defaults import (
+    STAND_UP_REWARD_GAP,
+    pendulum_tdpo_defaults,
+    stand_up_overrides,
+)
 from tdpo_jax.envs.pendulum_dynamics import (
     angle_normalize,
     clip_torque,
@@ -26,70 +39,6 @@ from tdpo_jax.envs.pendulum_dynamics import (
     observe,
     uniform_initial_state,
 )
-
-# α: per-step reward gap between a null and a good policy. Measured on 500 random starts at
-# dt 0.05, γ 0.99: u ≡ 0 scores −6.1 per step ((1−γ)/(1−γ^T)·Σγ^t r_t), an energy-pumping
-# swing-up + PD balance controller −1.5; the gap 4.6 is rounded to 5. The per-step cost does not
-# depend on dt, and the same measurement at dt 0.01 and 0.002 gives the same −6.1 / −1.5.
-STAND_UP_REWARD_GAP = 5.0
-
-# DeVine settings shared by the pendulum family. The reference leg perturbs 10 steps = 2.5 ms of a
-# system whose fast dynamics last ~0.1 s; 50 ms is the same small fraction of the pendulum's
-# 1.6 s swing period, kept in seconds so the soft-horizon variants perturb the same physical
-# interval (1, 5, 25 steps). 128 pairs ≈ the reference's 126 distinct pairs.
-# λ (CG damping, reference identity_stabilization = 2 on the leg) has no C.9 rule; it is chosen by
-# CPU sweeps (python -m tdpo_jax.sweep, seeds 0-1): on `pendulum` after 300 iterations λ = 2 only
-# reaches payoff −5.6 (from −5.7/−6.3), λ = 0.1 −4.0/−4.1, λ = 0.01 −4.1/−4.4 (600 iterations:
-# −3.2/−4.3); on pendulum_nlr_v1 λ = 2 never swings (see NLRPendulum's docstring).
-PERTURBATION_WINDOW_S = 0.05
-NUM_PAIRS = 128
-CG_DAMPING = 0.01
-
-# Stand-up family only (issue 9; the module docstring has the measurements): TDPO trains with the
-# discount of a 1 s time constant, γ = 1 − dt/τ (0.95 at 20 Hz, 0.99 at 100 Hz, 0.998 at 500 Hz)
-# and is scored with Table 3's γ (payoff_discount), and C₂ is 10× below the C.9 value.
-TRAINING_TIME_CONSTANT_S = 1.0
-STAND_UP_WASSERSTEIN_COEF = 12.5
-STAND_UP_LINE_SEARCH_STATES = 8
-
-
-def training_discount(dt: float, time_constant: float = TRAINING_TIME_CONSTANT_S) -> float:
-    """γ = 1 − dt/τ: the discount whose horizon 1/(1−γ) is τ seconds of control steps."""
-    if not 0.0 < dt < time_constant:
-        raise ValueError(f"need 0 < dt < time_constant, got dt={dt}, time_constant={time_constant}")
-    return 1.0 - dt / time_constant
-
-
-def pendulum_tdpo_defaults(
-    *,
-    horizon: int,
-    discount: float,
-    dt: float,
-    action_scale: float,
-    reward_scale: float,
-    cg_damping: float = CG_DAMPING,
-) -> dict[str, Any]:
-    """TDPO defaults of a pendulum env: C₂, δ_max, σ₀ by the C.9 rule plus the DeVine settings.
-
-    Args:
-      horizon: T, the episode length in steps.
-      discount: γ.
-      dt: s, the control step (sets the window length in steps).
-      action_scale: β, N·m.
-      reward_scale: α, reward per step.
-      cg_damping: λ, CG damping (C.9 gives no rule for it; see each env's docstring).
-    Returns:
-      A dict keyed by TDPOConfig / HParams field names.
-    """
-    return {
-        "horizon": horizon,
-        "discount": discount,
-        "payoff_discount": discount,
-        **scaled_tdpo_defaults(action_scale=action_scale, reward_scale=reward_scale),
-        "num_pairs": NUM_PAIRS,
-        "window": max(1, round(PERTURBATION_WINDOW_S / dt)),
-        "cg_damping": cg_damping,
-    }
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,7 +72,8 @@ class PendulumConfig:
     """d (E5): the torque applied at step t is the one commanded at step t − d."""
     discount: float = 0.99
     """γ of the env's payoff metric (Table 3: 0.99 / 0.998 / 0.9996; tdpo_defaults'
-    payoff_discount, what `tdpo_jax.evaluate` scores with). TDPO trains with `training_discount`."""
+    payoff_discount, what `tdpo_jax.evaluate` scores with). TDPO trains with a shorter horizon
+    (`pendulum_defaults.stand_up_overrides`)."""
 
     def __post_init__(self) -> None:
         if self.reward_every < 1 or self.action_delay < 0 or self.episode_length < 1:
@@ -195,10 +145,12 @@ class Pendulum(PendulumFamily):
     NLR pendulum's C_R); with ρ = 1 the paid rewards are plain sums and the undiscounted return
     is unchanged.
 
-    TDPO defaults (appendix C.9): β = max_torque = 2 N·m, since a good swing-up policy saturates
-    the motor; α = STAND_UP_REWARD_GAP = 5 per step (null −6.1 vs good −1.5, see above). So
-    C₂ = 100·5/2² = 125, δ_max = 2000, σ₀ = 0.2 N·m for every variant: the per-step rewards, and
-    thus α, do not change with dt, delay or (with ρ = γ) payment interval.
+    TDPO defaults: appendix C.9 with β = max_torque = 2 N·m, since a good swing-up policy
+    saturates the motor, and α = STAND_UP_REWARD_GAP = 5 per step (null −6.1 vs good −1.5), i.e.
+    C₂ = 100·5/2² = 125, δ_max = 2000, σ₀ = 0.2 N·m for every variant (the per-step rewards, and
+    thus α, do not change with dt, delay or, with ρ = γ, payment interval); then the stand-up
+    overrides of `pendulum_defaults`, chosen by sweeps: training γ = 1 − dt/τ (τ = 1 s; 0.5 s
+    for delays ≥ 0.15 s), C₂ = 12.5, 8 line-search states, scored at `config.discount`.
     """
 
     def __init__(self, config: PendulumConfig) -> None:
@@ -265,15 +217,11 @@ class Pendulum(PendulumFamily):
 
     @property
     def tdpo_defaults(self) -> dict[str, Any]:
-        """The family's C.9 defaults with the stand-up training discount and C₂ (module docstring):
-        `discount` = 1 − dt/1 s, `payoff_discount` = Table 3's γ, `wasserstein_coef` = 12.5 and
-        `line_search_states` = 8."""
-        return {
-            **super().tdpo_defaults,
-            "discount": training_discount(self._config.dt),
-            "wasserstein_coef": STAND_UP_WASSERSTEIN_COEF,
-            "line_search_states": STAND_UP_LINE_SEARCH_STATES,
-        }
+        """The family's C.9 defaults with the stand-up overrides (`pendulum_defaults`):
+        `discount` = 1 − dt/τ (τ = 1 s, 0.5 s for delays ≥ 0.15 s), `payoff_discount` = Table
+        3's γ, `wasserstein_coef` = 12.5, `line_search_states` = 8."""
+        cfg = self._config
+        return {**super().tdpo_defaults, **stand_up_overrides(cfg.dt, cfg.action_delay)}
 
     def tdpo_scales(self) -> tuple[float, float]:
         """(β, α) = (torque limit, STAND_UP_REWARD_GAP); see the class docstring."""

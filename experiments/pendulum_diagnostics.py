@@ -56,8 +56,16 @@ def antithetic_stats(
     resets = jax.random.split(key_reset, ANTITHETIC_PAIRS)
 
     def q(reset, t, offset):
-        result = rollout(env, params, reset, horizon=config.horizon, discount=hparams.discount,
-                         branch_time=t, offset=offset, window=config.window)  # fmt: skip
+        result = rollout(
+            env,
+            params,
+            reset,
+            horizon=config.horizon,
+            discount=hparams.discount,
+            branch_time=t,
+            offset=offset,
+            window=config.window,
+        )
         return result.branch_return
 
     run = jax.jit(jax.vmap(q))
@@ -140,11 +148,13 @@ def behaviour(env, params, horizon: int) -> dict[str, float]:
     }
 
 
-def measure(env_name: str, params, label: str, seed: int) -> list[dict[str, Any]]:
+def measure(
+    env_name: str, params, label: str, seed: int, discounts=DISCOUNTS
+) -> list[dict[str, Any]]:
     """One row per training discount at the policy `params`."""
     env = envs.make(env_name)
     rows = []
-    for gamma in DISCOUNTS:
+    for gamma in discounts:
         config, hparams = for_env(env, discount=gamma)
         hparams = HParams(*(jnp.asarray(h) for h in hparams))
         config = dataclasses.replace(config, payoff_discount=None)
@@ -180,18 +190,35 @@ def main() -> None:
     parser.add_argument("--env", default="pendulum")
     parser.add_argument("--plateau-iterations", type=int, default=300)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--discounts", type=float, nargs="*", default=list(DISCOUNTS))
+    parser.add_argument(
+        "--trained-discounts",
+        type=float,
+        nargs="*",
+        default=None,
+        help="policies trained with the env defaults at these γ (default: the "
+        "old and the new defaults)",
+    )
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
     env = envs.make(args.env)
     config, hparams = for_env(env)
     initial = init_train_state(config, env, jax.random.PRNGKey(args.seed), hparams).params
-    rows = measure(args.env, initial, "initial", args.seed)
-    for name, settings in (("old", OLD_DEFAULTS), ("new", NEW_DEFAULTS)):
+    rows = measure(args.env, initial, "initial", args.seed, args.discounts)
+    policies = [("old_defaults", OLD_DEFAULTS), ("new_defaults", NEW_DEFAULTS)]
+    if args.trained_discounts is not None:
+        policies = [(f"trained_gamma{g:g}", {"discount": g}) for g in args.trained_discounts]
+    for name, settings in policies:
         params = trained_policy(args.env, args.plateau_iterations, args.seed, settings)
-        rows += measure(args.env, params, f"{name}_defaults_{args.plateau_iterations}it", args.seed)
+        label = f"{name}_{args.plateau_iterations}it"
+        rows += measure(args.env, params, label, args.seed, args.discounts)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    result = {"env": args.env, "seed": args.seed, "rows": rows,
-              "device": "2-core CPU of the dev machine (shared)"}  # fmt: skip
+    result = {
+        "env": args.env,
+        "seed": args.seed,
+        "rows": rows,
+        "device": "2-core CPU of the dev machine (shared)",
+    }
     args.out.write_text(json.dumps(result, indent=1))
 
 

@@ -19,8 +19,8 @@ REQUIRED_DEFAULTS = {
     "trust_region_radius",
     "init_exploration_std",
 }
-OPTIONAL_DEFAULTS = {"num_pairs", "window", "cg_damping"}
-INT_DEFAULTS = {"horizon", "num_pairs", "window"}
+OPTIONAL_DEFAULTS = {"num_pairs", "window", "cg_damping", "payoff_discount", "line_search_states"}
+INT_DEFAULTS = {"horizon", "num_pairs", "window", "line_search_states"}
 NUM_STEPS = 5
 
 
@@ -88,6 +88,7 @@ def test_tdpo_defaults_are_valid(name):
         else:
             assert isinstance(value, float) and np.isfinite(value) and value > 0.0, key
     assert 0.0 < defaults["discount"] < 1.0
+    assert 0.0 < defaults.get("payoff_discount", defaults["discount"]) < 1.0
     assert defaults.get("window", 1) <= defaults["horizon"]
 
 

@@ -138,7 +138,9 @@ def test_soft_horizon_variants_follow_table_3(name, dt, length, discount):
     env = envs.make(name)
     assert (env.config.dt, env.config.episode_length) == (dt, length)
     assert env.tdpo_defaults["horizon"] == length
-    assert env.tdpo_defaults["discount"] == pytest.approx(discount)
+    # Table 3's γ is the payoff metric's; TDPO trains with a 1 s horizon, 1 − dt/1 s (issue 9).
+    assert env.tdpo_defaults["payoff_discount"] == pytest.approx(discount)
+    assert env.tdpo_defaults["discount"] == pytest.approx(1.0 - dt)
     done = run_open_loop(env, jax.random.PRNGKey(7), jnp.zeros((length + 1, 1))).done
     assert float(done[length - 2]) == 0.0 and float(done[length - 1]) == 1.0
 

@@ -61,7 +61,8 @@ def test_cli_writes_json_and_plot_and_the_seed_fixes_the_states(tmp_path, capsys
     written = json.loads((tmp_path / "a.json").read_text())
     assert printed == written
     assert {"normalized_discounted_payoff", "undiscounted_return", "episodes"} <= set(written)
-    assert written["episodes"] == 4 and written["discount"] == env.tdpo_defaults["discount"]
+    # the env's own metric: Table 3's γ 0.99, not the training discount 0.95
+    assert written["episodes"] == 4 and written["discount"] == env.tdpo_defaults["payoff_discount"]
     assert (tmp_path / "a.png").stat().st_size > 10_000
     main([*common, "--seed", "3"])
     assert json.loads(capsys.readouterr().out) == printed  # same seed, same initial states
