@@ -84,7 +84,15 @@ def compact_run(run: dict[str, Any]) -> dict[str, Any]:
         "compile_and_run_s",
         "device",
     )
-    return {**{k: run[k] for k in keep if k in run}, "by_setting": settings, "lanes": lanes}
+    # the accepted step c·α_max, median over all lanes, at every curve_stride-th iteration
+    step_median = np.median(np.asarray(curves["step_scale"]), axis=0)
+    return {
+        **{k: run[k] for k in keep if k in run},
+        "by_setting": settings,
+        "lanes": lanes,
+        "curve_stride": run["curve_stride"],
+        "step_scale_median": step_median.tolist(),
+    }
 
 
 def plot(runs: dict[str, dict[str, Any]], path: Path) -> None:
@@ -93,7 +101,7 @@ def plot(runs: dict[str, dict[str, Any]], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    fig, axes = plt.subplots(1, 3, figsize=(17, 4.4))
     styles = {
         "val_old": ("old defaults: γ 0.99, C₂ 125, 24 line-search states", "tab:red"),
         "val_new": ("new defaults: γ 0.95, C₂ 12.5, 8 line-search states", "tab:blue"),
@@ -105,7 +113,15 @@ def plot(runs: dict[str, dict[str, Any]], path: Path) -> None:
         per_eval = run["eval_every"] * run["env_steps_per_iteration"]
         curves = np.array([lane["eval_curve"] for lane in run["lanes"]])
         steps = np.arange(curves.shape[1]) * per_eval
-        for ax in axes:
+        step_scale = np.asarray(run["step_scale_median"])
+        iterations = np.arange(1, len(step_scale) + 1) * run["curve_stride"]
+        window = np.ones(10) / 10  # a 10-point running mean: the chosen c jumps by decades
+        axes[2].semilogy(
+            iterations[9:] * run["env_steps_per_iteration"],
+            np.convolve(step_scale, window, mode="valid"),
+            color=color,
+        )
+        for ax in axes[:2]:
             for curve in curves:
                 ax.plot(steps, curve, color=color, lw=0.6, alpha=0.4)
             ax.plot(
@@ -115,7 +131,7 @@ def plot(runs: dict[str, dict[str, Any]], path: Path) -> None:
                 lw=2,
                 label=f"{label} (median of {len(curves)} seeds)",
             )
-    for ax in axes:
+    for ax in axes[:2]:
         ax.axhline(
             PPO_PENDULUM["payoff"],
             color="k",
@@ -131,6 +147,11 @@ def plot(runs: dict[str, dict[str, Any]], path: Path) -> None:
     axes[0].legend(fontsize=7, loc="lower right")
     axes[0].set_title("TDPO on `pendulum`: old vs new env defaults")
     axes[1].set_title("zoom near the optimum")
+    axes[2].axvline(PPO_PENDULUM["env_steps"], color="k", ls=":", lw=1)
+    axes[2].set_xlabel("env steps (DeVine + line search)")
+    axes[2].set_ylabel("accepted step c·α_max (seed median)")
+    axes[2].set_title("the line search shrinks the old defaults' steps")
+    axes[2].grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
