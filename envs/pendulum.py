@@ -221,7 +221,8 @@ class Pendulum(PendulumFamily):
         `discount` = 1 − dt/τ (τ = 1 s, 0.5 s for delays ≥ 0.15 s), `payoff_discount` = Table
         3's γ, `wasserstein_coef` = 12.5, `line_search_states` = 8."""
         cfg = self._config
-        return {**super().tdpo_defaults, **stand_up_overrides(cfg.dt, cfg.action_delay)}
+        overrides = stand_up_overrides(cfg.dt, cfg.action_delay, cfg.reward_every, cfg.discount)
+        return {**super().tdpo_defaults, **overrides}
 
     def tdpo_scales(self) -> tuple[float, float]:
         """(β, α) = (torque limit, STAND_UP_REWARD_GAP); see the class docstring."""

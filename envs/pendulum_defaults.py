@@ -81,7 +81,8 @@ CG_DAMPING = 0.01
 
 # The stand-up family's overrides (module docstring): the training discount of a τ-second horizon,
 # γ = 1 − dt/τ, with τ = 1 s (0.95 at 20 Hz, 0.99 at 100 Hz, 0.998 at 500 Hz) or 0.5 s once the
-# action delay reaches 0.15 s; C₂ 10× below C.9's 125; 8 line-search states.
+# action delay reaches 0.15 s (then also the window L = d + 1), the payoff's own γ when rewards are
+# paid less often than every τ; C₂ 10× below C.9's 125; 8 line-search states.
 TRAINING_TIME_CONSTANT_S = 1.0
 DELAYED_TIME_CONSTANT_S = 0.5
 LONG_DELAY_S = 0.15
@@ -128,20 +129,31 @@ def training_discount(dt: float, time_constant: float) -> float:
     return 1.0 - dt / time_constant
 
 
-def stand_up_overrides(dt: float, action_delay: int) -> dict[str, Any]:
+def stand_up_overrides(
+    dt: float, action_delay: int, reward_every: int, payoff_discount: float
+) -> dict[str, Any]:
     """The stand-up family's settings over `pendulum_tdpo_defaults` (module docstring).
 
     Args:
       dt: s, the control step.
       action_delay: d, steps between a command and its torque.
+      reward_every: k, steps between reward payments.
+      payoff_discount: Table 3's γ of the variant (its payoff metric).
     Returns:
-      discount (training γ), wasserstein_coef (C₂) and line_search_states.
+      discount (training γ), wasserstein_coef (C₂), line_search_states and, for long delays,
+      window (L = d + 1).
     """
     # A small tolerance so that 3 steps of 0.05 s (0.15000000000000002 s) count as 0.15 s.
     delayed = action_delay * dt >= LONG_DELAY_S - 1e-9
     time_constant = DELAYED_TIME_CONSTANT_S if delayed else TRAINING_TIME_CONSTANT_S
-    return {
+    overrides: dict[str, Any] = {
         "discount": training_discount(dt, time_constant),
         "wasserstein_coef": STAND_UP_WASSERSTEIN_COEF,
         "line_search_states": STAND_UP_LINE_SEARCH_STATES,
     }
+    if reward_every * dt > time_constant + 1e-9:
+        # No shorter horizon sees a payment more than τ away: keep the metric's γ.
+        overrides["discount"] = payoff_discount
+    if delayed:
+        overrides["window"] = max(action_delay + 1, round(PERTURBATION_WINDOW_S / dt))
+    return overrides

@@ -159,11 +159,11 @@ def plot(runs: dict[str, dict[str, Any]], path: Path) -> None:
 
 def main() -> None:
     run_dir = Path(sys.argv[1])
-    runs, diagnostics = {}, None
+    runs, diagnostics = {}, {}
     for file in sorted(run_dir.glob("*.json")):
         data = json.loads(file.read_text())
         if "rows" in data:
-            diagnostics = data
+            diagnostics[file.stem] = data
         elif "points" in data:
             runs[file.stem] = compact_run(data)
     out = {

@@ -4,6 +4,7 @@ a delayed pendulum's DeVine perturbation reaches the dynamics exactly d steps la
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from tdpo_jax import envs
 from tdpo_jax.config import HParams, for_env
@@ -80,3 +81,19 @@ def perturbed_trace(env, params, key, offset, branch, window, horizon=20):
 
     _, (torque, obs) = jax.lax.scan(step, env.reset(key), jnp.arange(horizon))
     return np.asarray(torque), np.asarray(obs)
+
+
+@pytest.mark.parametrize(
+    "name, discount, window",
+    [("pendulum", 0.95, 1), ("pendulum_5x", 0.99, 5), ("pendulum_25x", 0.998, 25),
+     ("pendulum_delay_2", 0.95, 1), ("pendulum_delay_3", 0.9, 4), ("pendulum_delay_5", 0.9, 6),
+     ("pendulum_nonlocal_20", 0.95, 1), ("pendulum_nonlocal_200", 0.99, 1)],
+)  # fmt: skip
+def test_stand_up_training_discount_and_window_follow_the_documented_rules(name, discount, window):
+    defaults = envs.make(name).tdpo_defaults
+    assert defaults["discount"] == pytest.approx(discount, abs=1e-12)
+    assert defaults["window"] == window
+    assert defaults["wasserstein_coef"] == 12.5 and defaults["line_search_states"] == 8
+    # The NLR pendulum keeps the family's C.9 defaults and trains at its metric's γ.
+    nlr = envs.make("pendulum_nlr_v1").tdpo_defaults
+    assert nlr["discount"] == nlr["payoff_discount"] == 0.99 and "line_search_states" not in nlr
