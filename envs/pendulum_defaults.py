@@ -2,19 +2,22 @@
 
 The family's base: appendix C.9 with β = the action scale and α = the per-step reward gap
 (C₂ = 100·α/β², δ_max = 1000·β, σ₀ = 0.1·β), a 50 ms perturbation window, 128 pairs, CG damping
-λ = 0.01. The NLR pendulum keeps exactly that. The stand-up family (`pendulum`, `_5x`, `_25x`,
-`_delay_d`, `_nonlocal_k`) overrides three settings, chosen by the measurements below; the
-reference behaviour is `--discount 0.99 --wasserstein-coef 125 --line-search-states 24` (plus the
-Table 3 γ of the variant instead of 0.99). Every number: 2-core CPU of the dev machine, float32,
+λ = 0.01, training and scoring at the env's γ. The NLR pendulum keeps exactly that. The stand-up
+family (`pendulum`, `_5x`, `_25x`, `_delay_d`, `_nonlocal_k`) overrides the training discount, C₂,
+the line-search states and (long delays) the window, by the measurements below, and keeps Table
+3's γ as its payoff metric (`payoff_discount`). The reference behaviour on `pendulum` is
+`--discount 0.99 --wasserstein-coef 125 --line-search-states 24` (`_5x`: `--discount 0.998`,
+`_25x`: `0.9996`; delays: also `--window 1`). Every number: 2-core CPU of the dev machine, float32,
 payoff = `tdpo_jax.evaluate`'s normalised discounted payoff at the env's γ (Table 3's 0.99 for
 `pendulum`) on 64 fixed initial states; runs in experiments/results/pendulum_tdpo_cpu.json
 (`python experiments/pendulum_tdpo.py`, `pendulum_diagnostics.py`).
 
 Why the old defaults (train at γ 0.99, C₂ = 125, 24 line-search states) stall near −3.6:
   * Not the trust region and not CG: δ_max = 2000 never binds (α_max = 1/C₂ in every iteration of
-    every run); CG ends at a median relative residual of 4-7 %.
-  * The line search rejects the steps: at γ 0.99 it keeps a median 1.4e-3 of the step (c = 1 in 5 %
-    of iterations), at γ 0.95 the whole step (c = 1 in 85 %). A smaller C₂ does not help γ 0.99
+    every run); at γ 0.99 CG ends at a median relative residual of 6-7 % (γ 0.95: 8-21 %).
+  * The line search rejects the steps: at γ 0.99 it keeps a median 7e-3 of the step over 300
+    iterations and 1.4e-3 over 600 (c = 1 in 4-6 % of iterations; σ shrinks 0.2 → 0.05), at
+    γ 0.95 the whole step (c = 1 in 82-84 %; σ → 0.13). A smaller C₂ does not help γ 0.99
     (C₂ 4 / 12.5: −3.50 / −3.39 after 160 iterations), so the step's direction is the problem.
   * The direction is noise. At the policy where the old defaults plateau (300 iterations, payoff
     −3.6, 0 of 256 episodes ending upright), the per-pair DeVine gradients at γ 0.99 have
@@ -47,11 +50,24 @@ PPO's final payoff by 5.2·10⁶ steps (80 iterations).
 Action delay (E5) is not a defect of the estimator: the env matches §7.1/E5 (tests: an impulse
 arrives exactly d steps late; the DeVine δ is the command offset and the torque changes at
 t_b + d), and Q from t_b includes the delayed effect. It is the same horizon effect, stronger:
-at γ 0.95 delays of 1-2 steps learn (−1.30, −1.32) but 3-5 steps stall (−3.23, −3.33, −3.37);
-at γ 0.9 they learn (−1.50, −1.84, −2.24; Brax PPO at d = 3: −1.93 ± 0.22), while γ 0.9 costs
-d = 1-2 a little (−1.39, −1.38) and γ 0.85 is worse everywhere. A longer window at d = 3 (L = 2,
-4) rescues one of two seeds at γ 0.95 (−1.44, −1.50; the other −2.72, −2.80) and changes little at
-γ 0.9 (−1.48 either way), so L stays 1. Delays ≥ 0.15 s therefore train with a 0.5 s horizon.
+at γ 0.95 delays of 1-2 steps learn (−1.30, −1.32; 230 iterations, 2 seeds) but 3-5 steps stall
+(−3.23, −3.33, −3.37); at the d = 3 plateau the γ-0.95 estimator shows the jumps again
+(non-linearity 1.08 at σ₀, 0.76 at σ₀/16; cosine with autodiff −0.76) while a γ-0.9 one on the
+same policy is smooth and consistent (0.55 → 0.13; SNR 5.6; cosine 0.997). At γ 0.9 the delays
+learn (−1.50, −1.84, −2.24; γ 0.93 at d = 3: −1.45; Brax PPO at d = 3: −1.93 ± 0.22); γ 0.9
+costs d = 1-2 a little (−1.39, −1.38) and γ 0.85 is worse everywhere. A window L = d + 1 adds to
+it at γ 0.9: d = 3 −1.48 (L 4) vs −1.50, d = 4 −1.57 vs −1.84 ± 0.25, d = 5 −2.03 ± 0.06 vs
+−2.41 ± 0.41 (4 seeds); at γ 0.95 it rescues one of two d = 3 seeds only. Hence delays ≥ 0.15 s
+train with a 0.5 s horizon and L = d + 1.
+
+Non-local rewards (E6): paid every 2 or 20 steps the reward still falls inside the 1 s horizon
+(−1.255, −1.251 ≈ plain / γ, the payment's compounding). Paid once at the end (`_nonlocal_200`)
+no discount shortens the credit assignment, since every Q-difference is the change of that one
+payment: γ 0.95 learns nothing (−5.59), γ 0.99 −3.12 ± 0.29, 0.995 −3.87, 0.999 −3.50 (2 seeds,
+230 iterations), so a payment interval beyond τ keeps the metric's γ (0.99); not solved.
+
+Soft horizon (E4): the rule γ = 1 − dt/1 s carries over to `_5x` (γ 0.99: −1.249; 0.995 −1.241;
+Table 3's 0.998 stalls at −3.66; 7.5·10⁷ env steps = 230 iterations, 2 seeds, γ-0.998 metric).
 """
 
 from __future__ import annotations
