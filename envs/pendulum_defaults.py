@@ -67,7 +67,9 @@ payment: γ 0.95 learns nothing (−5.59), γ 0.99 −3.12 ± 0.29, 0.995 −3.8
 230 iterations), so a payment interval beyond τ keeps the metric's γ (0.99); not solved.
 
 Soft horizon (E4): the rule γ = 1 − dt/1 s carries over to `_5x` (γ 0.99: −1.249; 0.995 −1.241;
-Table 3's 0.998 stalls at −3.66; 7.5·10⁷ env steps = 230 iterations, 2 seeds, γ-0.998 metric).
+Table 3's 0.998 stalls at −3.66; 7.5·10⁷ env steps = 230 iterations, 2 seeds, γ-0.998 metric)
+and to `_25x` (γ 0.998: −1.249 ± 0.000 after 2.5·10⁸ env steps = 150 iterations, 2 seeds,
+γ-0.9996 metric; −1.26 after 50 and 110 iterations).
 """
 
 from __future__ import annotations
