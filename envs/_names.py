@@ -8,6 +8,8 @@ _NLR_PENDULUM = "tdpo_jax.envs.pendulum_nlr:NLRPendulum"
 _PI = 3.141592653589793  # math.pi; spelled out so this block adds no import to the file
 
 # gym Pendulum-v0 and its soft-horizon versions (E4, Table 3): the same 10 s at 20 / 100 / 500 Hz.
+# `discount` is Table 3's γ, the payoff metric; each variant's TDPO training settings (γ = 1 − dt/τ,
+# C₂, window, ...) follow from its config in envs/pendulum_defaults.py (issue 9).
 register("pendulum", _PENDULUM)
 register("pendulum_5x", _PENDULUM, dt=0.01, episode_length=1000, discount=0.998)
 register("pendulum_25x", _PENDULUM, dt=0.002, episode_length=5000, discount=0.9996)
