@@ -13,7 +13,7 @@ import functools
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import jax
 import jax.numpy as jnp
@@ -171,6 +171,10 @@ class EvaluateArgs:
     """Compute in float64, as the reference does."""
     env_option: tuple[str, ...] = ()
     """Environment config overrides as KEY=VALUE (e.g. --env-option solver_iterations=100)."""
+    policy_kind: Literal["auto", "mlp", "transformed"] = "auto"
+    """'mlp': our policy (output = action); 'transformed': a baseline's policy with its action
+    squash/scale and observation normalisation (`tdpo_jax.baselines.saved_policy`); 'auto':
+    'transformed' if the file has `transform.*` keys."""
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -198,7 +202,7 @@ def _run(args: EvaluateArgs) -> dict[str, Any]:
     if not args.policy.is_file():
         raise FileNotFoundError(f"policy file {str(args.policy)!r} does not exist")
     env = envs.make(args.env, **parse_env_options(args.env_option))
-    params = load_policy(args.policy)
+    params, env = _load_for_env(args, env)
     obs_size, action_size, _ = policy_shapes(params)
     if (obs_size, action_size) != (env.observation_size, env.action_size):
         raise ValueError(
@@ -225,6 +229,22 @@ def _run(args: EvaluateArgs) -> dict[str, Any]:
         args.plot.parent.mkdir(parents=True, exist_ok=True)
         plot_episode(env, params, jax.random.split(key, args.episodes)[0], horizon, args.plot)
     return results
+
+
+def _load_for_env(args: EvaluateArgs, env: Env) -> tuple[Params, Env]:
+    """The policy's MLP and the env it acts in (a baseline's transform wraps the env)."""
+    from tdpo_jax.baselines import saved_policy
+
+    transformed = saved_policy.has_transform(args.policy)
+    kind = args.policy_kind
+    if kind == "auto":
+        kind = "transformed" if transformed else "mlp"
+    if kind == "mlp" and transformed:
+        raise ValueError(f"{args.policy} is a baseline's policy: pass --policy-kind transformed")
+    if kind == "mlp":
+        return load_policy(args.policy), env
+    params, transform = saved_policy.load_transformed_policy(args.policy)
+    return params, saved_policy.PolicyTransformEnv(env, transform)
 
 
 if __name__ == "__main__":

@@ -91,15 +91,26 @@ def load_policy(path: str | Path, dtype: jnp.dtype | None = None) -> Params:
     """
     with np.load(path) as data:
         flat = {key: data[key] for key in data.files}
+    return params_from_arrays(flat, dtype, source=str(path))
+
+
+def params_from_arrays(
+    flat: dict[str, np.ndarray], dtype: jnp.dtype | None = None, source: str = "policy"
+) -> Params:
+    """The parameter dict of flat `<layer>.weight` / `<layer>.bias` arrays (a saved .npz's keys).
+
+    Raises:
+      ValueError: a key is not of that form, or there is no output layer `fc<k>_mu`.
+    """
     params: Params = {}
     for key, value in flat.items():
         layer, _, kind = key.partition(".")
         if kind not in ("weight", "bias") or not layer.startswith("fc"):
             raise ValueError(
-                f"{path}: unexpected key {key!r}; expected keys like 'fc1.weight', 'fc1.bias', "
+                f"{source}: unexpected key {key!r}; expected keys like 'fc1.weight', 'fc1.bias', "
                 "'fc3_mu.weight' (PyTorch convention y = W x + b)"
             )
         params.setdefault(layer, {})[kind] = jnp.asarray(value, dtype=dtype)
     if not any(name.endswith("_mu") for name in params):
-        raise ValueError(f"{path}: no output layer 'fc<k>_mu' among {sorted(params)}")
+        raise ValueError(f"{source}: no output layer 'fc<k>_mu' among {sorted(params)}")
     return params

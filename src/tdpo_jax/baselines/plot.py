@@ -1,0 +1,64 @@
+"""Learning curves over seeds with bootstrap confidence bands (the paper's style, C.1).
+
+Per method, the seeds' curves share their evaluation points; the line is the mean over seeds and
+the band the 2.5-97.5 % percentiles of the mean over 1000 bootstrap resamples of the seeds.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+BOOTSTRAP_SAMPLES = 1000
+
+
+def bootstrap_band(
+    values: np.ndarray, samples: int = BOOTSTRAP_SAMPLES, level: float = 0.95, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(mean, low, high) over axis 0 of `values` [seeds, points]; band of the bootstrap mean."""
+    values = np.asarray(values, np.float64)
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, values.shape[0], size=(samples, values.shape[0]))
+    means = values[picks].mean(axis=1)  # [samples, points]
+    tail = (1.0 - level) / 2 * 100
+    low, high = np.percentile(means, [tail, 100 - tail], axis=0)
+    return values.mean(axis=0), low, high
+
+
+def _stack(records: list[dict[str, Any]], key: str) -> np.ndarray:
+    """[seeds, points] of one curve field, truncated to the shortest seed's curve."""
+    length = min(len(r[key]) for r in records)
+    return np.array([r[key][:length] for r in records], np.float64)
+
+
+def plot_comparison(records: list[dict[str, Any]], path: Path, title: str) -> Path:
+    """Payoff against env steps and against wall time, one line and band per method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_steps, ax_wall) = plt.subplots(1, 2, figsize=(12, 4.2))
+    methods = sorted({r["method"] for r in records})
+    for method in methods:
+        runs = [r for r in records if r["method"] == method]
+        payoff = _stack(runs, "curve_payoff")
+        mean, low, high = bootstrap_band(payoff)
+        steps = _stack(runs, "curve_env_steps").mean(axis=0)
+        wall = _stack(runs, "curve_wall_s").mean(axis=0)
+        label = f"{method} ({len(runs)} seeds)"
+        for ax, x in ((ax_steps, steps), (ax_wall, wall)):
+            line = ax.plot(x, mean, label=label)[0]
+            ax.fill_between(x, low, high, color=line.get_color(), alpha=0.2)
+    ax_steps.set(xlabel="env steps per seed", ylabel="normalised discounted payoff")
+    ax_wall.set(xlabel="wall time (s; vmapped seeds share one clock)", ylabel="payoff")
+    for ax in (ax_steps, ax_wall):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
+    fig.suptitle(f"{title}: mean over seeds, 95% bootstrap band ({BOOTSTRAP_SAMPLES} resamples)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

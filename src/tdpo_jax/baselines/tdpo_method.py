@@ -1,0 +1,80 @@
+"""TDPO as one of the compared methods: all seeds vmapped, scored like the baselines.
+
+The env's own TDPO defaults (`env.tdpo_defaults`, then `settings` overrides, as
+`python -m tdpo_jax.train` takes them) run for ⌊env_steps / steps per iteration⌋ iterations, in
+`num_evals` jitted chunks of the vmapped iteration; after each chunk every seed's greedy policy
+is scored with the same `make_scorer` as the baselines (not the training payoff of its own base
+rollouts, which uses other initial states).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax.envs.base import Env
+
+from tdpo_jax import counter
+from tdpo_jax.baselines.common import Log, MethodRun
+from tdpo_jax.baselines.scoring import ScoringSpec, make_scorer
+from tdpo_jax.config import HParams, for_env
+from tdpo_jax.iteration import init_train_state, steps_per_iteration
+from tdpo_jax.train import make_chunk
+
+
+def train_tdpo(
+    env: Env, seeds: list[int], env_steps: int, spec: ScoringSpec, settings: dict[str, Any],
+    num_evals: int, log: Log,
+) -> list[MethodRun]:  # fmt: skip
+    """TDPO on all `seeds` at once for at most `env_steps` env steps each."""
+    config, hparams = for_env(env, **settings)
+    per_iteration = steps_per_iteration(config, env.action_size)
+    iterations = env_steps // per_iteration
+    if iterations < 1:
+        raise ValueError(
+            f"env_steps={env_steps} is less than one TDPO iteration ({per_iteration} steps)"
+        )
+    hparams = HParams(*(jnp.asarray(h, jnp.zeros(()).dtype) for h in hparams))
+    bounds = np.linspace(0, iterations, min(num_evals, iterations) + 1).round().astype(int)
+    sizes = np.diff(bounds)
+    chunks = {
+        int(n): jax.jit(
+            jax.vmap(make_chunk(config=config, env=env, num_iterations=int(n)), in_axes=(0, None))
+        )
+        for n in set(sizes)
+    }
+    scores = jax.jit(jax.vmap(make_scorer(env, spec)))
+    keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
+    start = time.perf_counter()
+    init = jax.vmap(lambda k: init_train_state(config=config, env=env, key=k, hparams=hparams))
+    state = jax.jit(init)(keys)
+    curve = [(0, np.asarray(scores(state.params)), time.perf_counter() - start)]
+    for n in sizes:
+        state, _ = chunks[int(n)](state, hparams)
+        steps = int(counter.to_int(state.env_steps)[0])
+        curve.append((steps, np.asarray(scores(state.params)), time.perf_counter() - start))
+        log(f"tdpo seeds {seeds}: {steps:.4g} steps, payoff {np.round(curve[-1][1], 4)}")
+    wall = time.perf_counter() - start
+    steps, payoffs, walls = zip(*curve, strict=True)
+    record = {"library": "tdpo_jax", "iterations": int(iterations), **config.__dict__}
+    record.update({k: float(v) for k, v in hparams._asdict().items()})
+    return [
+        MethodRun(
+            method="tdpo",
+            seed=seed,
+            env_steps=steps[-1],
+            final_payoff=float(payoffs[-1][i]),
+            curve_env_steps=list(steps),
+            curve_payoff=[float(p[i]) for p in payoffs],
+            curve_wall_s=list(walls),
+            wall_time_s=wall,
+            params=jax.tree.map(lambda x, i=i: x[i], state.params),
+            transform=None,
+            settings=record,
+            seeds_in_batch=len(seeds),
+        )  # fmt: skip
+        for i, seed in enumerate(seeds)
+    ]

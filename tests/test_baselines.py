@@ -1,0 +1,184 @@
+"""Baseline adapters: each library's env bridge matches our env step for step, each library's
+deterministic action is what our saved format reproduces, a short training improves on an easy
+env, and a saved baseline policy scores the same in `python -m tdpo_jax.evaluate`."""
+
+from __future__ import annotations
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from smooth_env import SmoothOscillator
+
+from tdpo_jax import envs
+from tdpo_jax.baselines.common import MethodRun
+from tdpo_jax.baselines.saved_policy import PolicyTransformEnv, identity_transform, squash_action
+from tdpo_jax.baselines.scoring import ScoringSpec, score_once, scoring_spec
+from tdpo_jax.policy import apply_policy, init_policy
+
+pytest.importorskip("rejax")
+pytest.importorskip("sb3_contrib")
+
+
+def _random_policy(obs_size: int, action_size: int, seed: int = 3):
+    """A policy whose outputs are O(1) (TDPO's own init has output gain 1e-3, almost zero)."""
+    params = init_policy(jax.random.PRNGKey(seed), obs_size, action_size)
+    out = params["fc3_mu"]
+    out["weight"] = out["weight"] * 2000.0
+    return params
+
+
+def _obs_batch(env, count: int = 8) -> jax.Array:
+    return jax.vmap(lambda k: env.reset(k).obs)(jax.random.split(jax.random.PRNGKey(1), count))
+
+
+def test_transform_env_acts_as_squashed_policy():
+    env = envs.make("pendulum_nlr_v1")  # β = 80 N·m
+    transform = identity_transform(3, 1, 80.0)._replace(squash="tanh")
+    wrapped = PolicyTransformEnv(env, transform)
+    params = _random_policy(3, 1)
+    key = jax.random.PRNGKey(0)
+    state, raw = wrapped.reset(key), env.reset(key)
+    for _ in range(30):
+        output = apply_policy(params, state.obs)
+        state = wrapped.step(state, output)
+        raw = env.step(raw, 80.0 * jnp.tanh(output))
+        np.testing.assert_allclose(state.obs, raw.obs, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(state.reward, raw.reward, rtol=1e-6, atol=1e-6)
+    assert float(jnp.max(jnp.abs(squash_action(transform, jnp.array([9.0]))))) <= 80.0
+
+
+def test_saved_policy_scores_the_same_in_evaluate(tmp_path):
+    from tdpo_jax.evaluate import main as evaluate_main
+
+    env = envs.make("pendulum")
+    spec = ScoringSpec(horizon=200, discount=0.99, episodes=8, seed=5)
+    transform = identity_transform(3, 1, 2.0)._replace(squash="clip")
+    run = MethodRun(
+        method="td3", seed=0, env_steps=0, final_payoff=0.0, curve_env_steps=[0],
+        curve_payoff=[0.0], curve_wall_s=[0.0], wall_time_s=0.0,
+        params=_random_policy(3, 1), transform=transform, settings={},
+    )  # fmt: skip
+    run.final_payoff = score_once(env, spec, run.params, transform)
+    record = json.loads(run.save(tmp_path, {}).read_text())
+    out = tmp_path / "eval.json"
+    evaluate_main(["--env", "pendulum", "--policy", record["policy"], "--episodes", "8",
+                   "--seed", "5", "--discount", "0.99", "--json", str(out)])  # fmt: skip
+    scored = json.loads(out.read_text())["normalized_discounted_payoff"]
+    np.testing.assert_allclose(scored, record["final_payoff"], rtol=1e-5)
+    with pytest.raises(SystemExit):  # a baseline file read as a plain MLP is refused
+        evaluate_main(["--env", "pendulum", "--policy", record["policy"], "--policy-kind", "mlp"])
+
+
+def test_gymnasium_vec_env_matches_our_env_step_for_step():
+    from tdpo_jax.baselines.gymnasium_env import JaxVecEnv
+
+    env = envs.make("pendulum")  # β = 2
+    vec = JaxVecEnv(env, num_envs=3, seed=0)
+    obs = vec.reset()
+    states = vec._states
+    rng = np.random.default_rng(0)
+    for t in range(200):
+        actions = rng.uniform(-1, 1, (3, 1)).astype(np.float32)
+        expected = jax.vmap(env.step)(states, 2.0 * jnp.asarray(actions))
+        obs, reward, done, infos = vec.step(actions)
+        np.testing.assert_allclose(reward, expected.reward, rtol=1e-6, atol=1e-6)
+        if t < 199:
+            assert not done.any()
+            np.testing.assert_allclose(obs, expected.obs, rtol=1e-6, atol=1e-6)
+            states = vec._states
+    assert done.all() and all(info["TimeLimit.truncated"] for info in infos)
+    np.testing.assert_allclose(
+        np.stack([info["terminal_observation"] for info in infos]), expected.obs, atol=1e-6
+    )
+    assert not np.allclose(obs, expected.obs)  # the returned obs starts the next episode
+    assert int(vec._states.pipeline_state.step[0]) == 0
+
+
+def test_rejax_bridge_matches_our_env_step_for_step():
+    from tdpo_jax.baselines.rejax_agents import make_algo
+
+    env = envs.make("pendulum_delay_2")
+    algo, _ = make_algo("td3", env, horizon=200, chunk_steps=100, settings={})
+    obs, gym_state = algo.env.reset(jax.random.PRNGKey(4), algo.env_params)
+    ours = env.reset(jax.random.PRNGKey(4))
+    for t in range(200):
+        action = jnp.array([np.sin(0.3 * t)])
+        obs, gym_state, reward, done, _ = algo.env.step(
+            jax.random.PRNGKey(t), gym_state, action, algo.env_params
+        )
+        ours = env.step(ours, 2.0 * action)
+        np.testing.assert_allclose(reward, ours.reward, rtol=1e-6, atol=1e-6)
+        if t < 199:
+            np.testing.assert_allclose(obs, ours.obs, rtol=1e-6, atol=1e-6)
+    assert bool(done)
+
+
+def test_library_deterministic_actions_equal_the_saved_format():
+    """Each library's own greedy action = our MLP + transform, for trained-looking params."""
+    from brax.training.agents.ppo import networks as ppo_networks
+
+    from tdpo_jax.baselines import brax_ppo, rejax_agents, sb3_trpo
+    from tdpo_jax.baselines.gymnasium_env import JaxVecEnv
+
+    env = envs.make("pendulum")
+    obs = _obs_batch(env)
+    unit = identity_transform(3, 1, 1.0)
+
+    def ours(params, squash):
+        return squash_action(unit._replace(squash=squash), apply_policy(params, obs))
+
+    # Brax PPO: mode of the tanh-Normal.
+    nets = brax_ppo._network_factory(3, 1)
+    policy_params = jax.tree.map(lambda x: 50 * x, nets.policy_network.init(jax.random.PRNGKey(0)))
+    act = ppo_networks.make_inference_fn(nets)((None, policy_params), deterministic=True)
+    brax_action, _ = act(obs, jax.random.PRNGKey(0))
+    mlp = brax_ppo.brax_policy_to_mlp(policy_params, 1)
+    np.testing.assert_allclose(brax_action, ours(mlp, "tanh"), rtol=1e-5, atol=1e-6)
+    assert float(jnp.std(brax_action)) > 0.05  # the check is not on a constant output
+    # rejax TD3 (deterministic actor) and PPO (Gaussian mean, clipped).
+    for method, squash in (("td3", "tanh"), ("ppo", "clip")):
+        algo, _ = rejax_agents.make_algo(method, env, 200, 100, {})
+        ts = algo.init_state(jax.random.PRNGKey(1))
+        params = jax.tree.map(lambda x: 3 * x, ts.actor_ts.params)
+        if method == "ppo":  # no sampling noise: the greedy action is the mean
+            params["params"]["action_log_std"] = jnp.full((1,), -30.0)
+        lib = jax.vmap(algo.make_act(ts.replace(actor_ts=ts.actor_ts.replace(params=params))))(
+            obs, jax.random.split(jax.random.PRNGKey(2), obs.shape[0])
+        )
+        mlp = rejax_agents.rejax_actor_to_mlp(method, params)
+        np.testing.assert_allclose(lib, ours(mlp, squash)[:, 0], rtol=1e-5, atol=1e-6)
+    # sb3 TRPO: deterministic predict.
+    from sb3_contrib import TRPO
+
+    model = TRPO("MlpPolicy", JaxVecEnv(env, 2, 0), n_steps=64, batch_size=64, device="cpu")
+    sb3_action, _ = model.predict(np.asarray(obs), deterministic=True)
+    mlp = sb3_trpo.sb3_actor_to_mlp(model.policy)
+    np.testing.assert_allclose(sb3_action, ours(mlp, "clip"), rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "method, steps",
+    [("ppo", 60_000), ("td3", 3_000), ("rejax_ppo", 40_000), ("trpo", 20_000), ("tdpo", 30_000)],
+)
+def test_short_training_improves_on_an_easy_env(method, steps, tmp_path):
+    from tdpo_jax.compare import CompareArgs, run_method
+
+    env = SmoothOscillator(horizon=20, fixed_init=False)
+    spec = ScoringSpec(horizon=20, discount=0.95, episodes=32, seed=0)
+    args = CompareArgs(env="smooth", seeds=2, env_steps=steps, num_evals=2, out=tmp_path)
+    settings = {"tdpo": {"num_pairs": 32, "window": 2}}.get(method, {})
+    runs = run_method(method, env, args, spec, settings)
+    assert len(runs) == 2 and all(r.env_steps <= steps + 2_048 for r in runs)
+    for run in runs:
+        assert run.final_payoff > run.curve_payoff[0] + 0.05, (run.curve_payoff, method)
+        rescored = score_once(env, spec, run.params, run.transform)
+        np.testing.assert_allclose(rescored, run.final_payoff, rtol=1e-5, atol=1e-6)
+
+
+def test_scoring_spec_uses_the_env_config_discount():
+    spec = scoring_spec(envs.make("pendulum_25x"))
+    assert (spec.horizon, spec.discount) == (5000, 0.9996)
