@@ -103,13 +103,13 @@ def test_rejax_bridge_matches_our_env_step_for_step():
     env = envs.make("pendulum_delay_2")
     algo, _ = make_algo("td3", env, horizon=200, chunk_steps=100, settings={})
     obs, gym_state = algo.env.reset(jax.random.PRNGKey(4), algo.env_params)
-    ours = env.reset(jax.random.PRNGKey(4))
+    np.testing.assert_array_equal(obs, env.reset(jax.random.PRNGKey(4)).obs)
     for t in range(200):
         action = jnp.array([np.sin(0.3 * t)])
+        ours = env.step(gym_state, 2.0 * action)  # the bridge's state is our Brax state
         obs, gym_state, reward, done, _ = algo.env.step(
             jax.random.PRNGKey(t), gym_state, action, algo.env_params
         )
-        ours = env.step(ours, 2.0 * action)
         np.testing.assert_allclose(reward, ours.reward, rtol=1e-6, atol=1e-6)
         if t < 199:
             np.testing.assert_allclose(obs, ours.obs, rtol=1e-6, atol=1e-6)

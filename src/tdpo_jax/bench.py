@@ -182,11 +182,9 @@ def brax_ppo(env_name: str, overrides: dict, lanes: int, episode_length: int) ->
     """Brax PPO's own training env steps/s on the same env (its last epoch, after compile)."""
     from brax.training.agents.ppo import train as ppo
 
-    if not hasattr(jax, "device_put_replicated"):
-        # brax 0.14.2 still calls it; jax ≥ 0.10 removed it. On one device this is its meaning.
-        jax.device_put_replicated = lambda x, devices: jax.tree.map(
-            lambda a: jnp.stack([a] * len(devices)), x
-        )
+    from tdpo_jax.baselines.brax_ppo import ensure_device_put_replicated
+
+    ensure_device_put_replicated()
     env = envs.make(env_name, **overrides)
     reports: list[dict] = []
     # 4 epochs of 4 training steps (one unroll of 10 steps per lane each); the first two epochs
