@@ -28,9 +28,8 @@ def rows_of(directory: Path) -> list[str]:
         runs = [r for r in records if r["method"] == method]
         final = np.array([r["final_payoff"] for r in runs])
         _, low, high = bootstrap_band(final[:, None])
-        wall = max(r["wall_time_s"] for r in runs) * (
-            1 if runs[0]["seeds_in_batch"] > 1 else len(runs)
-        )
+        walls = [r["wall_time_s"] for r in runs]  # vmapped seeds share one clock
+        wall = max(walls) if runs[0]["seeds_in_batch"] > 1 else sum(walls)
         rows.append(
             f"| `{runs[0]['env']}` | {method} | {len(runs)} | {runs[0]['env_steps']:.3g} | "
             f"{final.mean():+.3f} ± {final.std():.3f} | [{low[0]:+.3f}, {high[0]:+.3f}] | "
