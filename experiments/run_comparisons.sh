@@ -1,21 +1,26 @@
 #!/usr/bin/env bash
-# The comparison runs behind experiments/results/compare/ (README "Baselines"), in priority order,
-# one after the other (2-core CPU). Each line is one `python -m tdpo_jax.compare` call; JSON per
-# method and seed is written as each method finishes. Usage: bash experiments/run_comparisons.sh [STAGE...]
+# The comparison runs behind experiments/results/compare/ (README "TDPO against PPO, TD3 and TRPO"),
+# each stage one `python -m tdpo_jax.compare` call (JSON per method and seed written as each method
+# finishes). Usage: bash experiments/run_comparisons.sh STAGE... (default: all, in priority order).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 PY=.venv/bin/python
 OUT=experiments/results/compare
 run() { local name=$1; shift; echo "=== $name: $*"; $PY -m tdpo_jax.compare --out "$OUT/$name" "$@"; }
-common="--seeds 8 --num-evals 10 --episodes 64"
+all="--methods tdpo,ppo,td3,trpo --seeds 8 --num-evals 10 --episodes 64 --option td3.num_envs=16"
 stage() {
   case $1 in
-    e1_v1_long) run e1_v1_long --env pendulum_nlr_v1 --methods tdpo $common --env-steps 20000000 --num-evals 20 ;;
-    e1_v1) run e1_v1 --env pendulum_nlr_v1 --methods tdpo,ppo,td3,trpo $common --env-steps 300000 --option td3.num_envs=16 ;;
-    e6_[0-9]*) run "$1" --env "pendulum_nonlocal_${1#e6_}" --methods tdpo,ppo,td3,trpo $common --env-steps 300000 --option td3.num_envs=16 ;;
-    e6_none) run e6_none --env pendulum --methods tdpo,ppo,td3,trpo $common --env-steps 300000 --option td3.num_envs=16 ;;
-    e5_*) run "$1" --env "pendulum_delay_${1#e5_}" --methods tdpo,ppo,td3,trpo $common --env-steps 300000 --option td3.num_envs=16 ;;
-    e1_v*_long) run "$1" --env "pendulum_nlr_${1#e1_}" --methods tdpo $common --env-steps 20000000 --num-evals 10 ;;
+    e1_v1_long) run e1_v1_long --env pendulum_nlr_v1 --methods tdpo --seeds 8 --env-steps 20000000 --num-evals 20 ;;
+    e1_v1) run e1_v1 --env pendulum_nlr_v1 $all --env-steps 300000 ;;
+    e1_v1_trpo) run e1_v1 --env pendulum_nlr_v1 $all --methods trpo --env-steps 300000 ;;  # e1_v1's TRPO
+    e1_v[2-8]_long|e1_base_long) local v=${1#e1_}; v=${v%_long}; [ "$v" = base ] && v=nlr || v=nlr_$v
+      run "$1" --env "pendulum_$v" --methods tdpo --seeds 8 --env-steps 20000000 --num-evals 10 ;;
+    e6_none) run e6_none --env pendulum $all --env-steps 200000 ;;
+    e6_[0-9]*) run "$1" --env "pendulum_nonlocal_${1#e6_}" $all --env-steps 200000 ;;
+    e5_[0-9]) run "$1" --env "pendulum_delay_${1#e5_}" $all --env-steps 200000 ;;
+    e4_5x) run e4_5x --env pendulum_5x $all --env-steps 1000000 ;;
+    e4_25x) run e4_25x --env pendulum_25x $all --env-steps 5000000 ;;
+    *) echo "unknown stage $1"; return 1 ;;
   esac
 }
 stages=${*:-e1_v1_long e1_v1 e6_none e6_20 e6_2 e6_200 e5_1 e5_3 e5_5}

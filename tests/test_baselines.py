@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from smooth_env import SmoothOscillator
+from brax.envs.base import Env, State
 
 from tdpo_jax import envs
 from tdpo_jax.baselines.common import MethodRun
@@ -20,6 +20,39 @@ from tdpo_jax.policy import apply_policy, init_policy
 
 pytest.importorskip("rejax")
 pytest.importorskip("sb3_contrib")
+
+
+class Integrator(Env):
+    """Easy env for short trainings: x' = x + 0.2u, reward −(x − 0.5)², x₀ ~ U[−1, 1], T = 20.
+
+    Holding u = 0 scores ≈ −0.58; steering to 0.5 within a few steps scores ≈ −0.1.
+    """
+
+    horizon = 20
+
+    def reset(self, rng: jax.Array) -> State:
+        x = jax.random.uniform(rng, (1,), minval=-1.0, maxval=1.0)
+        zero = jnp.zeros(())
+        return State((x, jnp.zeros((), jnp.int32)), x, zero, zero, {}, {})
+
+    def step(self, state: State, action: jax.Array) -> State:
+        x, t = state.pipeline_state
+        reward = -jnp.sum((x - 0.5) ** 2)
+        x = x + 0.2 * jnp.clip(action, -1.0, 1.0)
+        done = (t + 1 >= self.horizon).astype(x.dtype)
+        return state.replace(pipeline_state=(x, t + 1), obs=x, reward=reward, done=done)
+
+    @property
+    def observation_size(self) -> int:
+        return 1
+
+    @property
+    def action_size(self) -> int:
+        return 1
+
+    @property
+    def backend(self) -> str:
+        return "jax"
 
 
 def _random_policy(obs_size: int, action_size: int, seed: int = 3):
@@ -162,19 +195,24 @@ def test_library_deterministic_actions_equal_the_saved_format():
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "method, steps",
-    [("ppo", 60_000), ("td3", 3_000), ("rejax_ppo", 40_000), ("trpo", 20_000), ("tdpo", 30_000)],
+    [("ppo", 60_000), ("td3", 5_000), ("rejax_ppo", 40_000), ("trpo", 20_000), ("tdpo", 60_000)],
 )
 def test_short_training_improves_on_an_easy_env(method, steps, tmp_path):
     from tdpo_jax.compare import CompareArgs, run_method
 
-    env = SmoothOscillator(horizon=20, fixed_init=False)
+    env = Integrator()
     spec = ScoringSpec(horizon=20, discount=0.95, episodes=32, seed=0)
     args = CompareArgs(env="smooth", seeds=2, env_steps=steps, num_evals=2, out=tmp_path)
-    settings = {"tdpo": {"num_pairs": 32, "window": 2}}.get(method, {})
+    settings = {
+        "tdpo": {"num_pairs": 32, "window": 2, "horizon": 20, "discount": 0.95,
+                 "wasserstein_coef": 10.0, "trust_region_radius": 100.0, "cg_damping": 0.01,
+                 "init_exploration_std": 0.1},
+        "td3": {"gamma": 0.95},
+    }.get(method, {})  # fmt: skip
     runs = run_method(method, env, args, spec, settings)
     assert len(runs) == 2 and all(r.env_steps <= steps + 2_048 for r in runs)
     for run in runs:
-        assert run.final_payoff > run.curve_payoff[0] + 0.05, (run.curve_payoff, method)
+        assert run.final_payoff > run.curve_payoff[0] + 0.1, (run.curve_payoff, method)
         rescored = score_once(env, spec, run.params, run.transform)
         np.testing.assert_allclose(rescored, run.final_payoff, rtol=1e-5, atol=1e-6)
 

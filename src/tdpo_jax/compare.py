@@ -69,15 +69,16 @@ def parse_method_options(options: tuple[str, ...], methods: list[str]) -> dict[s
     """{method: {key: value}} from METHOD.KEY=VALUE strings (values parsed as Python literals)."""
     from tdpo_jax.cli import parse_env_options
 
-    parsed: dict[str, dict[str, Any]] = {m: {} for m in methods}
+    known = method_table.METHODS
+    parsed: dict[str, dict[str, Any]] = {m: {} for m in known}
     for option in options:
         name, dot, rest = option.partition(".")
-        if not dot or name not in parsed or "=" not in rest:
+        if not dot or name not in known or "=" not in rest:
             raise ValueError(
-                f"bad --option {option!r}: expected METHOD.KEY=VALUE with METHOD in {methods}"
+                f"bad --option {option!r}: expected METHOD.KEY=VALUE with METHOD in {known}"
             )
         parsed[name].update(parse_env_options((rest,)))
-    return parsed
+    return {m: parsed[m] for m in methods}  # options of methods not run are ignored
 
 
 def make_env(name: str, env_options: tuple[str, ...]) -> Any:

@@ -29,6 +29,9 @@ DEFAULTS: dict[str, Any] = {
     "batch_size": 128,  # Table 3: value batch 128
     "gamma": 0.99,
     "gae_lambda": 0.98,
+    # Table 6's 3 value iterations per update (sb3-contrib's default is 10): its critic's Adam
+    # steps were 2/3 of the update time on this CPU (cProfile), and Table 3 does not name it.
+    "n_critic_updates": 3,
 }
 
 
