@@ -22,6 +22,17 @@ pytest.importorskip("rejax")
 pytest.importorskip("sb3_contrib")
 
 
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """sb3's small networks on 2 shared cores: torch's thread pool only contends (≈40x slower)."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 class Integrator(Env):
     """Easy env for short trainings: x' = x + 0.2u, reward −(x − 0.5)², x₀ ~ U[−1, 1], T = 20.
 

@@ -97,15 +97,14 @@ def _train_one(env, seed, env_steps, options, num_evals, score, arrays, log) -> 
         def _on_step(self) -> bool:
             return True
 
-        def _on_rollout_end(self) -> None:
-            # Rollouts end on the sampling batch, so scores fall on the first batch past each mark.
-            if self.num_timesteps >= (len(curve)) * every:
+        def _on_rollout_start(self) -> None:
+            # A rollout starts after the update on all steps so far; scores fall on the first
+            # sampling batch past each mark.
+            if self.num_timesteps >= len(curve) * every:
                 record(self.num_timesteps)
 
-    record(0)
-    model.learn(total_timesteps=env_steps, callback=Scorer())
-    if curve[-1][0] != model.num_timesteps:
-        record(model.num_timesteps)
+    model.learn(total_timesteps=env_steps, callback=Scorer())  # scores 0 steps at its start
+    record(model.num_timesteps)  # after the last update
     steps, payoffs, walls = (list(x) for x in zip(*curve, strict=True))
     return MethodRun(
         method="trpo", seed=seed, env_steps=steps[-1], final_payoff=payoffs[-1],
