@@ -54,7 +54,10 @@ def plot_comparison(records: list[dict[str, Any]], path: Path, title: str) -> Pa
             ax.fill_between(x, low, high, color=line.get_color(), alpha=0.2)
     ax_steps.set(xlabel="env steps per seed", ylabel="normalised discounted payoff")
     ax_wall.set(xlabel="wall time (s; vmapped seeds share one clock)", ylabel="payoff")
+    lowest = min(min(r["curve_payoff"]) for r in records)
     for ax in (ax_steps, ax_wall):
+        if lowest < -50:  # a diverged baseline (a spinning NLR pendulum) would flatten the rest
+            ax.set_yscale("symlog", linthresh=1.0)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="lower right")
     fig.suptitle(f"{title}: mean over seeds, 95% bootstrap band ({BOOTSTRAP_SAMPLES} resamples)")
