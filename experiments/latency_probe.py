@@ -39,7 +39,7 @@ def probe(env_name: str, solver: tuple[int, int], loop: str, lanes: int, steps: 
     env = envs.make(env_name, solver_iterations=iterations, solver_ls_iterations=ls_iterations,
                     solver_loop=loop)  # fmt: skip
     config, hparams = for_env(env)
-    params = init_train_state(config, env, jax.random.PRNGKey(0), hparams).params
+    params = init_train_state(env, config, jax.random.PRNGKey(0), hparams).params
 
     def env_scan(states, length):
         def step(state, _):

@@ -111,7 +111,7 @@ def main(args: Args) -> dict:
         raise SystemExit(f"error: --env must be a pendulum_nlr name, got {args.env!r}")
     config, hparams = for_env(env)
     state, summary = run_training(
-        config, env, hparams, seed=args.seed, num_iterations=args.iterations, chunk_size=25,
+        env, config, hparams, seed=args.seed, num_iterations=args.iterations, chunk_size=25,
         run_dir=args.run_dir, env_name=args.env, save_checkpoint=False,
     )  # fmt: skip
     result = {"env": args.env, "training": summary, **evaluate(env, state.params, args.episodes)}

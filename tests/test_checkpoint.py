@@ -1,7 +1,7 @@
 """A TrainState and a policy round-trip bit-exactly."""
 
+import chex
 import jax
-import numpy as np
 from smooth_env import SmoothOscillator
 
 from tdpo_jax.checkpoint import load_train_state, save_train_state
@@ -13,14 +13,11 @@ from tdpo_jax.train import make_train
 def test_train_state_and_policy_round_trip(tmp_path):
     env = SmoothOscillator(horizon=8, fixed_init=False)
     config, hparams = for_env(env, num_pairs=4, window=2, line_search_states=2)
-    state, _ = make_train(config, env, 2)(jax.random.PRNGKey(0), hparams)
+    state, _ = make_train(env, config, 2)(jax.random.PRNGKey(0), hparams)
     save_train_state(tmp_path / "ckpt", state)
     restored = load_train_state(tmp_path / "ckpt", state)
-    assert jax.tree.structure(restored) == jax.tree.structure(state)
-    for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(restored), strict=True):
-        assert a.dtype == b.dtype
-        np.testing.assert_array_equal(a, b)
+    chex.assert_trees_all_equal_structs(restored, state)
+    chex.assert_trees_all_equal_dtypes(restored, state)
+    chex.assert_trees_all_equal(restored, state)  # bit-exact, leaf by leaf
     save_policy(tmp_path / "policy.npz", state.params)
-    loaded = load_policy(tmp_path / "policy.npz")
-    for a, b in zip(jax.tree.leaves(state.params), jax.tree.leaves(loaded), strict=True):
-        np.testing.assert_array_equal(a, b)
+    chex.assert_trees_all_equal(load_policy(tmp_path / "policy.npz"), state.params)

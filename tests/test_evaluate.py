@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from tdpo_jax import envs
-from tdpo_jax.evaluate import evaluate_policy, main
+from tdpo_jax.cli.evaluate import main
+from tdpo_jax.evaluate import evaluate_policy
 from tdpo_jax.policy import apply_policy, init_policy, save_policy
 
 

@@ -17,7 +17,7 @@ NLR_MARGIN = 3.0
 def test_tdpo_improves_the_nlr_pendulum_payoff():
     env = envs.make("pendulum_nlr_v1")
     config, hparams = for_env(env)
-    _, rows = fit(config, env, hparams, jax.random.PRNGKey(0), NLR_ITERATIONS, chunk_size=10,
+    _, rows = fit(env, config, hparams, jax.random.PRNGKey(0), NLR_ITERATIONS, chunk_size=10,
                   log=lambda _: None)  # fmt: skip
     payoffs = np.array([row["normalized_payoff"] for row in rows])
     assert np.all(np.isfinite(payoffs))

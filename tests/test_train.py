@@ -34,9 +34,9 @@ class CountingEnv(SmoothOscillator):
 def test_jitted_chunk_traces_once_across_chunks():
     env = CountingEnv(horizon=10, fixed_init=False)
     config, hparams = for_env(env, **SMALL)
-    chunk = jax.jit(make_chunk(config, env, 2))
+    chunk = jax.jit(make_chunk(env, config, 2))
     hparams = jax.tree.map(jnp.asarray, hparams)
-    state = init_train_state(config, env, jax.random.PRNGKey(0), hparams)
+    state = init_train_state(env, config, jax.random.PRNGKey(0), hparams)
     state, _ = chunk(state, hparams)
     traced = CountingEnv.traces
     assert traced > 0
@@ -51,8 +51,8 @@ def test_fit_compiles_one_chunk_and_counts_steps(tmp_path):
     config, hparams = for_env(env, **SMALL)
     lines = []
     state, rows = fit(
-        config,
         env,
+        config,
         hparams,
         jax.random.PRNGKey(0),
         6,
@@ -80,7 +80,7 @@ def test_counter_is_64_bit():
 
 
 def run(keys, hparams, env, config, iterations=3):
-    return jax.jit(jax.vmap(make_train(config, env, iterations)))(keys, hparams)
+    return jax.jit(jax.vmap(make_train(env, config, iterations)))(keys, hparams)
 
 
 def test_seeds_differ_and_same_seed_reproduces_bit_for_bit():
@@ -105,7 +105,7 @@ def test_hyperparameter_sweep_in_one_program_matches_single_runs():
     _, metrics = run(keys, batched, env, config)
     # Same seed, different C₂ ⇒ different steps; each lane equals its run on its own.
     assert not np.allclose(metrics.max_step_scale[0], metrics.max_step_scale[2])
-    _, single = jax.jit(make_train(config, env, 3))(keys[2], hparams._replace(wasserstein_coef=5.0))
+    _, single = jax.jit(make_train(env, config, 3))(keys[2], hparams._replace(wasserstein_coef=5.0))
     np.testing.assert_allclose(metrics.normalized_payoff[2], single.normalized_payoff, rtol=1e-5)
     np.testing.assert_allclose(metrics.max_step_scale[2], single.max_step_scale, rtol=1e-4)
 
@@ -117,7 +117,7 @@ def test_trains_a_stock_brax_env():
     env = brax.envs.get_environment("fast")
     assert not hasattr(env, "tdpo_defaults")
     config, hparams = for_env(env, horizon=20, **SMALL)
-    state, rows = fit(config, env, hparams, jax.random.PRNGKey(0), 2, log=lambda _: None)
+    state, rows = fit(env, config, hparams, jax.random.PRNGKey(0), 2, log=lambda _: None)
     assert [row["iteration"] for row in rows] == [1, 2]
     assert all(np.isfinite(row["normalized_payoff"]) for row in rows)
     assert counter.to_int(state.env_steps) == 2 * steps_per_iteration(config, env.action_size)
@@ -127,7 +127,7 @@ def test_shared_base_training_counts_its_rollouts(tmp_path):
     """K = 2 branches per base: N + N/2 sampling rollouts per iteration, N/2 counted bases."""
     env = SmoothOscillator(horizon=10, fixed_init=False)
     config, hparams = for_env(env, branches_per_base=2, **SMALL)
-    state, rows = fit(config, env, hparams, jax.random.PRNGKey(0), 2, log=lambda _: None)
+    state, rows = fit(env, config, hparams, jax.random.PRNGKey(0), 2, log=lambda _: None)
     assert steps_per_iteration(config, env.action_size) == (8 + 4 + 9 * 3) * 10
     assert counter.to_int(state.env_steps) == 2 * steps_per_iteration(config, env.action_size)
     assert counter.to_int(state.counted_steps) == 2 * 4 * 10

@@ -1,9 +1,12 @@
 """tdpo_jax: Truly Deterministic Policy Optimization as one compiled JAX program.
 
-from tdpo_jax import envs, config, train
+import jax
+from tdpo_jax import envs, for_env, fit
 env = envs.make("pendulum_nlr_v1")
-cfg, hparams = config.for_env(env)
-state, rows = train.fit(cfg, env, hparams, jax.random.PRNGKey(0), num_iterations=100)
+config, hparams = for_env(env)
+state, rows = fit(env, config, hparams, jax.random.PRNGKey(0), num_iterations=100)
+
+Every public function takes the env first, then the static config, then the hyper-parameters.
 """
 
 import contextlib as _contextlib
@@ -25,6 +28,7 @@ from tdpo_jax.iteration import (  # noqa: E402
 )
 from tdpo_jax.policy import apply_policy, init_policy, load_policy, save_policy  # noqa: E402
 from tdpo_jax.surrogate import devine_gradient  # noqa: E402
+from tdpo_jax.train import fit, make_train  # noqa: E402
 
 __all__ = [
     "CGInfo",
@@ -45,13 +49,3 @@ __all__ = [
     "make_train",
     "save_policy",
 ]
-
-
-def __getattr__(name: str):
-    # `fit` and `make_train` live in tdpo_jax.train, which is also the `python -m tdpo_jax.train`
-    # entry point; importing it eagerly here would make runpy warn about a double import.
-    if name in ("fit", "make_train"):
-        from tdpo_jax import train
-
-        return getattr(train, name)
-    raise AttributeError(f"module 'tdpo_jax' has no attribute {name!r}")

@@ -11,6 +11,7 @@ import ast
 import dataclasses
 import inspect
 import textwrap
+from collections.abc import Iterable
 from typing import Any, Literal, NamedTuple
 
 PerturbationMode = Literal["reference", "coverage"]
@@ -171,3 +172,21 @@ def field_docs(cls: type) -> dict[str, str]:
         ):
             docs[field.target.id] = " ".join(doc.value.value.split())
     return docs
+
+
+def parse_env_options(options: Iterable[str], flag: str = "--env-option") -> dict[str, Any]:
+    """KEY=VALUE strings → dict; values are Python literals where they parse, else strings.
+
+    Raises:
+      ValueError: an option is not KEY=VALUE (the message names `flag` and the option).
+    """
+    parsed = {}
+    for option in options:
+        key, sep, value = option.partition("=")
+        if not sep or not key:
+            raise ValueError(f"{flag} {option!r} is not KEY=VALUE")
+        try:
+            parsed[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            parsed[key] = value
+    return parsed

@@ -71,7 +71,7 @@ def steps_per_iteration(config: TDPOConfig, action_size: int) -> int:
     return (devine.num_rollouts(config, action_size) + searched) * config.horizon
 
 
-def init_train_state(config: TDPOConfig, env: Env, key: jax.Array, hparams: HParams) -> TrainState:
+def init_train_state(env: Env, config: TDPOConfig, key: jax.Array, hparams: HParams) -> TrainState:
     """Reference initial policy (§2), log σ = log σ₀, zero counters."""
     key_policy, key_run = jax.random.split(key)
     obs_size = env.observation_size
@@ -106,7 +106,7 @@ def solve_direction(
 
 
 def make_iteration(
-    config: TDPOConfig, env: Env
+    env: Env, config: TDPOConfig
 ) -> Callable[[TrainState, HParams], tuple[TrainState, IterationMetrics]]:
     """Returns the pure `iteration(state, hparams) -> (state, metrics)`."""
     increment = steps_per_iteration(config, env.action_size)

@@ -49,8 +49,8 @@ def summarize(rows: list[dict[str, Any]], wall_time_s: float) -> dict[str, Any]:
 
 
 def run_training(
-    config: TDPOConfig,
     env: Env,
+    config: TDPOConfig,
     hparams: HParams,
     *,
     seed: int,
@@ -84,8 +84,8 @@ def run_training(
     start = time.perf_counter()
     try:
         state, rows = fit(
-            config,
             env,
+            config,
             hparams,
             jax.random.PRNGKey(seed),
             num_iterations,

@@ -1,6 +1,6 @@
 """Training: pure `make_train` for sweeps, and the chunked host loop behind the CLI.
 
-`make_train(config, env, num_iterations)` returns a pure `train(key, hparams)`; vmap it over keys
+`make_train(env, config, num_iterations)` returns a pure `train(key, hparams)`; vmap it over keys
 and hyper-parameters for a sweep in one compile. `fit` runs the same iteration in jitted chunks of
 K iterations and only logs, prints and saves between chunks.
 
@@ -27,9 +27,9 @@ from tdpo_jax.iteration import IterationMetrics, TrainState, init_train_state, m
 Chunk = Callable[[TrainState, HParams], tuple[TrainState, IterationMetrics]]
 
 
-def make_chunk(config: TDPOConfig, env: Env, num_iterations: int) -> Chunk:
+def make_chunk(env: Env, config: TDPOConfig, num_iterations: int) -> Chunk:
     """`chunk(state, hparams) -> (state, metrics over [K])`: K iterations in a `lax.scan`."""
-    iteration = make_iteration(config, env)
+    iteration = make_iteration(env, config)
 
     def chunk(state: TrainState, hparams: HParams) -> tuple[TrainState, IterationMetrics]:
         return jax.lax.scan(lambda s, _: iteration(s, hparams), state, None, length=num_iterations)
@@ -38,22 +38,22 @@ def make_chunk(config: TDPOConfig, env: Env, num_iterations: int) -> Chunk:
 
 
 def make_train(
-    config: TDPOConfig, env: Env, num_iterations: int
+    env: Env, config: TDPOConfig, num_iterations: int
 ) -> Callable[[jax.Array, HParams], tuple[TrainState, IterationMetrics]]:
     """Pure `train(key, hparams) -> (final state, metrics over [num_iterations])`.
 
     The float hyper-parameters are pytree leaves, so
 
-        train = jax.jit(jax.vmap(make_train(config, env, 50), in_axes=(0, 0)))
+        train = jax.jit(jax.vmap(make_train(env, config, 50), in_axes=(0, 0)))
         state, metrics = train(keys, hparams_batch)   # seeds × settings, one compile
 
     Changing `config` (shapes, loop lengths) recompiles; changing `hparams` does not.
     """
-    chunk = make_chunk(config, env, num_iterations)
+    chunk = make_chunk(env, config, num_iterations)
 
     def train(key: jax.Array, hparams: HParams) -> tuple[TrainState, IterationMetrics]:
         hparams = HParams(*(jnp.asarray(h) for h in hparams))
-        return chunk(init_train_state(config, env, key, hparams), hparams)
+        return chunk(init_train_state(env, config, key, hparams), hparams)
 
     return train
 
@@ -89,8 +89,8 @@ def progress_line(row: dict[str, Any], iterations_per_s: float, steps_per_s: flo
 
 
 def fit(
-    config: TDPOConfig,
     env: Env,
+    config: TDPOConfig,
     hparams: HParams,
     key: jax.Array,
     num_iterations: int,
@@ -110,7 +110,7 @@ def fit(
     if num_iterations < 1 or chunk_size < 1:
         raise ValueError(f"num_iterations={num_iterations} and chunk_size={chunk_size} must be ≥ 1")
     hparams = HParams(*(jnp.asarray(h, jnp.zeros(()).dtype) for h in hparams))
-    state = init_train_state(config, env, key, hparams) if state is None else state
+    state = init_train_state(env, config, key, hparams) if state is None else state
     chunk_size = min(chunk_size, num_iterations)
     compiled: dict[int, Any] = {}
     rows: list[dict[str, Any]] = []
@@ -120,7 +120,7 @@ def fit(
             size = min(chunk_size, num_iterations - done)
             if size not in compiled:
                 start = time.perf_counter()
-                fn = jax.jit(make_chunk(config, env, size))
+                fn = jax.jit(make_chunk(env, config, size))
                 compiled[size] = fn.lower(state, hparams).compile()
                 log(
                     f"compiled a chunk of {size} iteration(s) "
@@ -146,9 +146,3 @@ def fit(
         exc.train_state = state  # type: ignore[attr-defined]
         raise
     return state, rows
-
-
-if __name__ == "__main__":
-    from tdpo_jax.cli import main
-
-    main()

@@ -1,4 +1,4 @@
-"""Evaluate a saved policy on a registered env: `python -m tdpo_jax.evaluate --env leg --policy F`.
+"""Evaluating a saved policy on an env (`python -m tdpo_jax.evaluate --env leg --policy F`).
 
 The score is the reference's headline metric, the normalised discounted payoff
 (1−γ)/(1−γ^T) · mean_i Σ_{t<T} γ^t r_t (REFERENCE_TDPO.md §8), over a fixed, seed-determined set
@@ -8,20 +8,15 @@ vmapped `rollout`. Optionally writes the numbers as JSON and plots one episode (
 
 from __future__ import annotations
 
-import dataclasses
 import functools
-import json
-import sys
 from pathlib import Path
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
-import tyro
 from brax.envs.base import Env
 
-from tdpo_jax.policy import Params, load_policy, policy_shapes
+from tdpo_jax.policy import Params, policy_shapes
 from tdpo_jax.rollout import RolloutResult, record_trajectory, rollout
 
 
@@ -147,85 +142,29 @@ def _generic_figure(plt: Any, time: np.ndarray, obs: np.ndarray, actions, reward
     return fig
 
 
-@dataclasses.dataclass(frozen=True)
-class EvaluateArgs:
-    """Evaluate a saved policy (.npz, ours or a reference agent) on a registered environment."""
-
-    env: str
-    """Registered environment name (any: leg, pendulum, …)."""
-    policy: Path
-    """Policy .npz with PyTorch-layout keys (fc1.weight, …), as `tdpo_jax.policy.save_policy`."""
-    episodes: int = 64
-    """Number of initial states (reset keys split from PRNGKey(seed))."""
-    seed: int = 0
-    """Seed of the initial states."""
-    horizon: int | None = None
-    """Rollout length T (default: the env's tdpo_defaults['horizon'])."""
-    discount: float | None = None
-    """Discount γ of the payoff (default: the env's tdpo_defaults['discount'])."""
-    json: Path | None = None
-    """Write the results as JSON here."""
-    plot: Path | None = None
-    """Save a trajectory plot (PNG) of the first episode here."""
-    x64: bool = False
-    """Compute in float64, as the reference does."""
-    env_option: tuple[str, ...] = ()
-    """Environment config overrides as KEY=VALUE (e.g. --env-option solver_iterations=100)."""
-
-
-def main(argv: list[str] | None = None) -> None:
-    """Entry point of `python -m tdpo_jax.evaluate`; exits 2 with a message on bad input."""
-    args = tyro.cli(
-        EvaluateArgs, args=argv, prog="python -m tdpo_jax.evaluate",
-        description=EvaluateArgs.__doc__,
-    )  # fmt: skip
-    if args.x64:
-        jax.config.update("jax_enable_x64", True)
-    try:
-        results = _run(args)
-    except (ValueError, FileNotFoundError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        sys.exit(2)
-    print(json.dumps(results, indent=2))
-
-
-def _run(args: EvaluateArgs) -> dict[str, Any]:
-    from tdpo_jax import envs
-    from tdpo_jax.cli import parse_env_options
-
-    if args.episodes < 1:
-        raise ValueError(f"--episodes must be ≥ 1, got {args.episodes}")
-    if not args.policy.is_file():
-        raise FileNotFoundError(f"policy file {str(args.policy)!r} does not exist")
-    env = envs.make(args.env, **parse_env_options(args.env_option))
-    params = load_policy(args.policy)
+def check_policy_fits(params: Params, env: Env, env_name: str = "the env") -> None:
+    """Raises ValueError unless the policy maps the env's observation size to its action size."""
     obs_size, action_size, _ = policy_shapes(params)
     if (obs_size, action_size) != (env.observation_size, env.action_size):
         raise ValueError(
-            f"policy maps {obs_size} → {action_size} but {args.env} has observation size "
+            f"policy maps {obs_size} → {action_size} but {env_name} has observation size "
             f"{env.observation_size} and action size {env.action_size}"
         )
+
+
+def horizon_and_discount(
+    env: Env, horizon: int | None, discount: float | None, env_name: str = "the env"
+) -> tuple[int, float]:
+    """The given horizon and discount, else the env's `tdpo_defaults`; checked.
+
+    Raises:
+      ValueError: neither given nor in the env's defaults, or out of range.
+    """
     defaults = getattr(env, "tdpo_defaults", {})
-    horizon = args.horizon or defaults.get("horizon")
-    discount = args.discount if args.discount is not None else defaults.get("discount")
+    horizon = horizon or defaults.get("horizon")
+    discount = discount if discount is not None else defaults.get("discount")
     if horizon is None or discount is None:
-        raise ValueError(f"{args.env} has no tdpo_defaults: pass --horizon and --discount")
+        raise ValueError(f"{env_name} has no tdpo_defaults: pass --horizon and --discount")
     if horizon < 1 or not 0.0 < discount <= 1.0:
         raise ValueError(f"need horizon ≥ 1 and 0 < discount ≤ 1, got {horizon}, {discount}")
-    dtype = jnp.zeros(()).dtype
-    params = jax.tree.map(lambda x: x.astype(dtype), params)
-    key = jax.random.PRNGKey(args.seed)
-    results: dict[str, Any] = {"env": args.env, "policy": str(args.policy), "seed": args.seed}
-    results.update(evaluate_policy(env, params, key, args.episodes, horizon, discount))
-    results["dtype"] = str(dtype)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(results, indent=2) + "\n")
-    if args.plot:
-        args.plot.parent.mkdir(parents=True, exist_ok=True)
-        plot_episode(env, params, jax.random.split(key, args.episodes)[0], horizon, args.plot)
-    return results
-
-
-if __name__ == "__main__":
-    main()
+    return horizon, discount

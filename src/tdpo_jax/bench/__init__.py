@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 
 from tdpo_jax import devine, envs, explorer
-from tdpo_jax.config import for_env
+from tdpo_jax.config import for_env, parse_env_options
 from tdpo_jax.iteration import (
     init_train_state,
     make_iteration,
@@ -87,7 +87,7 @@ def raw_env(
     """
     env = envs.make(env_name, **overrides)
     config, hparams = for_env(env)
-    params = init_train_state(config, env, jax.random.PRNGKey(0), hparams).params
+    params = init_train_state(env, config, jax.random.PRNGKey(0), hparams).params
 
     def scan(states, length: int):
         def step(state, _):
@@ -119,7 +119,7 @@ def tdpo_phases(env_name: str, overrides: dict, settings: dict, repeats: int) ->
     env = envs.make(env_name, **overrides)
     config, hparams = for_env(env, **settings)
     hparams = jax.tree.map(jnp.asarray, hparams)
-    state = init_train_state(config, env, jax.random.PRNGKey(0), hparams)
+    state = init_train_state(env, config, jax.random.PRNGKey(0), hparams)
     key = jax.random.PRNGKey(2)
 
     sample = jax.jit(lambda p, s, k: devine.sample(env, p, s, k, config, hparams))
@@ -137,7 +137,7 @@ def tdpo_phases(env_name: str, overrides: dict, settings: dict, repeats: int) ->
         lambda e, b: explorer.update_explorer(e, b.offset, b.advantage, hparams.explorer_lr)
     )
     t_update = timed(update, state.explorer, batch, repeats=repeats)
-    iteration = jax.jit(make_iteration(config, env))
+    iteration = jax.jit(make_iteration(env, config))
     t_iteration = timed(iteration, state, hparams, repeats=repeats)
     per_iteration = steps_per_iteration(config, env.action_size)
     num, _ = devine.num_samples(config, env.action_size)
@@ -163,9 +163,9 @@ def sweep_speedup(env_name: str, overrides: dict, settings: dict, seeds: int, re
     env = envs.make(env_name, **overrides)
     config, hparams = for_env(env, **settings)
     hparams = jax.tree.map(jnp.asarray, hparams)
-    iteration = make_iteration(config, env)
+    iteration = make_iteration(env, config)
     keys = jax.random.split(jax.random.PRNGKey(0), seeds)
-    states = jax.vmap(lambda k: init_train_state(config, env, k, hparams))(keys)
+    states = jax.vmap(lambda k: init_train_state(env, config, k, hparams))(keys)
     batched = jax.jit(jax.vmap(iteration, in_axes=(0, None)))
     compile_s, run_s = timed(batched, states, hparams, repeats=repeats)
     per_iteration = steps_per_iteration(config, env.action_size)
@@ -259,6 +259,52 @@ class BenchSettings:
     """Compute in float64."""
 
 
+def validate_settings(settings: BenchSettings) -> None:
+    """Raises one ValueError listing every bad setting (before anything is timed)."""
+    problems = []
+    unknown = [name for name in settings.envs if name not in envs.registered()]
+    if unknown:
+        problems.append(f"unknown env(s) {unknown}; valid: {', '.join(envs.registered())}")
+    counts = {name: getattr(settings, name) for name in ("raw_steps", "repeats", "seeds")}
+    counts = {**counts, "ppo_lanes": settings.ppo_lanes, "lanes": min(settings.lanes, default=0)}
+    bad = {name: n for name, n in counts.items() if n < 1}
+    if settings.raw_settle_steps < 0:
+        bad["raw_settle_steps"] = settings.raw_settle_steps
+    if bad:
+        problems.append(f"counts must be ≥ 1 (raw_settle_steps ≥ 0), got {bad}")
+    solvers = [s for s in settings.solvers if s not in ("default", "ours")]
+    if solvers or not settings.solvers:
+        problems.append(f"--solvers takes 'default' and/or 'ours', got {list(settings.solvers)}")
+    sections = [s for s in settings.sections if s not in ("raw", "tdpo", "sweep", "ppo")]
+    if sections or not settings.sections:
+        problems.append(
+            f"--sections takes raw, tdpo, sweep and/or ppo, got {list(settings.sections)}"
+        )
+    if not unknown:  # every override must be valid for every env, before anything is timed
+        try:
+            overrides = parse_env_options(settings.env_option)
+            tdpo = _tdpo_overrides(settings)
+            for name in settings.envs:
+                for_env(envs.make(name, **overrides), **tdpo)
+        except ValueError as error:
+            problems.append(str(error))
+    if problems:
+        raise ValueError("; ".join(problems))
+
+
+def _tdpo_overrides(settings: BenchSettings) -> dict[str, Any]:
+    """The TDPO settings that `settings` overrides (the others stay the env's)."""
+    return {
+        k: v
+        for k, v in (
+            ("num_pairs", settings.num_pairs),
+            ("horizon", settings.horizon),
+            ("branches_per_base", settings.branches_per_base),
+        )
+        if v is not None
+    }
+
+
 def run_bench(
     settings: BenchSettings,
     log: Callable[[str], None] = print,
@@ -268,18 +314,12 @@ def run_bench(
 
     `save(result)` is called after every measurement, so a long run that is cut off keeps what
     it measured so far.
-    """
-    tdpo = {
-        k: v
-        for k, v in (
-            ("num_pairs", settings.num_pairs),
-            ("horizon", settings.horizon),
-            ("branches_per_base", settings.branches_per_base),
-        )
-        if v is not None
-    }
-    from tdpo_jax.cli import parse_env_options
 
+    Raises:
+      ValueError: a bad setting (`validate_settings`), before anything is measured.
+    """
+    validate_settings(settings)
+    tdpo = _tdpo_overrides(settings)
     env_overrides = parse_env_options(settings.env_option)
     device = jax.devices()[0]
     result: dict[str, Any] = {
@@ -424,9 +464,3 @@ def format_tables(result: dict[str, Any]) -> str:
     if result["peak_memory_bytes"] is not None:
         lines.append(f"peak device memory {result['peak_memory_bytes'] / 2**30:.2f} GiB")
     return "\n".join(lines)
-
-
-if __name__ == "__main__":
-    from tdpo_jax.cli import bench_main
-
-    bench_main()

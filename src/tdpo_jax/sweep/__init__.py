@@ -74,7 +74,7 @@ def run_sweep(
     hparams = HParams(**columns)
     keys = jnp.stack([jax.random.PRNGKey(p["seed"]) for p in points])
     start = time.perf_counter()
-    _, metrics = jax.jit(jax.vmap(make_train(config, env, iterations)))(keys, hparams)
+    _, metrics = jax.jit(jax.vmap(make_train(env, config, iterations)))(keys, hparams)
     payoff = np.asarray(jax.device_get(metrics.normalized_payoff))  # [lanes, iterations]
     elapsed = time.perf_counter() - start
     for point, curve in zip(points, payoff, strict=True):
@@ -106,9 +106,3 @@ def format_table(result: dict[str, Any]) -> str:
             f"{p['best_payoff']:+9.4f}"
         )
     return "\n".join(lines)
-
-
-if __name__ == "__main__":
-    from tdpo_jax.cli import sweep_main
-
-    sweep_main()

@@ -1,0 +1,47 @@
+"""The command line: the only package that reads argv or sets JAX flags (top of the import graph).
+
+One module per command, each with a `main(argv=None)`; `python -m tdpo_jax.<command>` runs it
+through the command package's `__main__`:
+
+    tdpo_jax.cli.train     python -m tdpo_jax.train     (and python -m tdpo_jax)
+    tdpo_jax.cli.sweep     python -m tdpo_jax.sweep
+    tdpo_jax.cli.bench     python -m tdpo_jax.bench
+    tdpo_jax.cli.evaluate  python -m tdpo_jax.evaluate
+
+Library modules never import this package.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from typing import Any, NoReturn
+
+from tdpo_jax.config import parse_env_options
+
+__all__ = ["enable_x64", "exit_with_error", "parse_env_options", "run_or_exit"]
+
+# What bad input (a value, a path, a full disk) raises below the CLI: one line, exit status 2.
+USER_ERRORS = (ValueError, OSError)
+
+
+def exit_with_error(message: str, status: int = 2) -> NoReturn:
+    """Prints `error: <message>` (one line) to stderr and exits with `status`."""
+    print(f"error: {' '.join(str(message).split())}", file=sys.stderr)
+    sys.exit(status)
+
+
+def run_or_exit(fn: Callable[[], Any]) -> Any:
+    """Runs `fn()`; a user error becomes one `error:` line on stderr and exit status 2."""
+    try:
+        return fn()
+    except USER_ERRORS as error:
+        exit_with_error(str(error))
+
+
+def enable_x64(on: bool) -> None:
+    """Turns on float64 before any array is made (a JAX flag: set only here, in the CLI)."""
+    if on:
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
