@@ -86,3 +86,35 @@ def test_invalid_options_are_clear_errors():
     assert "invalid discount=1.5" in bad_value.stderr and "0 < discount < 1" in bad_value.stderr
     bad_env_option = train_cli("--env", "pendulum", "--env-option", "nosuch=3")
     assert bad_env_option.returncode == 2 and "nosuch" in bad_env_option.stderr
+
+
+def test_help_after_env_shows_that_envs_defaults():
+    result = train_cli("--env", "pendulum_nlr_v1", "--help")
+    assert result.returncode == 0
+    text = " ".join(result.stdout.replace("│", " ").split())  # the help wraps lines in a box
+    assert "(default: 0.01 for pendulum_nlr_v1; reference 2.0)" in text  # --cg-damping
+    assert "(default: 128 for pendulum_nlr_v1; reference 252)" in text  # --num-pairs
+
+
+def test_no_library_module_imports_the_cli():
+    """The CLI is the top of the import graph: only tdpo_jax/cli/ and the __main__ entry points
+    may import tdpo_jax.cli."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    offenders = []
+    for path in [*root.glob("src/tdpo_jax/**/*.py"), *root.glob("envs/*.py")]:
+        if "cli" in path.relative_to(root).parts or path.name == "__main__.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = (
+                [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else []
+            )
+            if any(n == "tdpo_jax.cli" or n.startswith("tdpo_jax.cli.") for n in names):
+                offenders.append(str(path.relative_to(root)))
+    assert offenders == []
