@@ -1,12 +1,21 @@
 """Saving and restoring training state with orbax (the only module that imports orbax).
 
+`RunCheckpoints` keeps a run's periodic checkpoints with orbax's `CheckpointManager`: each step
+directory holds the whole `TrainState` and a JSON record (the run's config, the iteration, env
+steps and the metrics.jsonl offset reached), is written asynchronously while training goes on,
+appears atomically (orbax writes a temporary directory and renames it when complete, so a kill
+during a write leaves the previous checkpoints intact) and only the last `keep` are kept.
+
 orbax is imported inside the functions: it pulls in tensorstore, which a run that saves no
-checkpoint (`--no-checkpoint`, e.g. on a GPU box with a minimal environment) never needs.
+checkpoint (`--no-checkpoint`) never needs.
 """
 
 from __future__ import annotations
 
+import logging
+import time
 from pathlib import Path
+from typing import Any
 
 import jax
 
@@ -34,7 +43,124 @@ def load_train_state(path: str | Path, like: TrainState) -> TrainState:
     path = Path(path).absolute()
     if not path.exists():
         raise FileNotFoundError(f"no checkpoint at {path}")
-    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, like)
     with ocp.StandardCheckpointer() as checkpointer:
-        restored = checkpointer.restore(path, abstract)
+        restored = checkpointer.restore(path, _abstract(like))
     return jax.tree.unflatten(jax.tree.structure(like), jax.tree.leaves(restored))
+
+
+def _abstract(like: TrainState) -> Any:
+    import orbax.checkpoint as ocp
+
+    return jax.tree.map(ocp.utils.to_shape_dtype_struct, like)
+
+
+class RunCheckpoints:
+    """A run's checkpoints under `directory` (orbax `CheckpointManager`, steps = iterations).
+
+    Args:
+      directory: where the step directories go (<run_dir>/checkpoint).
+      record: JSON-ready dict saved with every checkpoint (the run's config.json content).
+      keep: how many of the latest checkpoints to keep.
+      every_s: save when this many wall seconds passed since the last save (None: never by time).
+      every_iterations: save every this many iterations (None: never by count).
+    """
+
+    def __init__(
+        self,
+        directory: str | Path,
+        record: dict[str, Any] | None = None,
+        keep: int = 3,
+        every_s: float | None = 600.0,
+        every_iterations: int | None = None,
+    ) -> None:
+        import orbax.checkpoint as ocp
+
+        if keep < 1:
+            raise ValueError(f"keep={keep} checkpoints must be ≥ 1")
+        if every_s is not None and not every_s > 0:
+            raise ValueError(f"checkpoint every_s={every_s} must be > 0 (or None)")
+        if every_iterations is not None and every_iterations < 1:
+            raise ValueError(f"checkpoint every_iterations={every_iterations} must be ≥ 1")
+        _quiet_orbax()
+        self.directory = Path(directory).absolute()
+        self.record = dict(record or {})
+        self.every_s, self.every_iterations = every_s, every_iterations
+        options = ocp.CheckpointManagerOptions(
+            max_to_keep=keep,
+            create=True,
+            enable_async_checkpointing=True,
+            cleanup_tmp_directories=True,  # what a kill during a write left behind
+        )
+        self.manager = ocp.CheckpointManager(self.directory, options=options)
+        self.last_save = time.monotonic()
+
+    def due(self, iteration: int) -> bool:
+        """Whether a checkpoint is due after `iteration` (by iteration count or wall time)."""
+        if self.every_iterations and iteration % self.every_iterations == 0:
+            return True
+        return self.every_s is not None and time.monotonic() - self.last_save >= self.every_s
+
+    def save(self, state: TrainState, progress: dict[str, Any], wait: bool = False) -> None:
+        """Starts saving `state` with `progress` (iteration, env steps, metrics offset) and the
+        run record; returns while orbax writes in the background unless `wait`."""
+        import orbax.checkpoint as ocp
+
+        step = int(state.iteration)
+        if step in self.manager.all_steps():
+            return  # already saved (the final state right after a periodic save)
+        record = {**self.record, **progress}
+        self.manager.save(
+            step,
+            args=ocp.args.Composite(
+                state=ocp.args.StandardSave(jax.device_get(state)),
+                record=ocp.args.JsonSave(record),
+            ),
+            force=True,
+        )
+        self.last_save = time.monotonic()
+        if wait:
+            self.wait()
+
+    def wait(self) -> None:
+        """Blocks until every started save is on disk."""
+        self.manager.wait_until_finished()
+
+    def steps(self) -> list[int]:
+        """Iterations of the complete checkpoints on disk, oldest first."""
+        return sorted(self.manager.all_steps())
+
+    def restore(self, step: int, like: TrainState) -> tuple[TrainState, dict[str, Any]]:
+        """(state, record) of checkpoint `step`; `like` gives the structure, shapes and dtypes.
+
+        Raises:
+          ValueError: the checkpoint cannot be read (damaged, or of another structure).
+        """
+        import orbax.checkpoint as ocp
+
+        try:
+            restored = self.manager.restore(
+                step,
+                args=ocp.args.Composite(
+                    state=ocp.args.StandardRestore(_abstract(like)),
+                    record=ocp.args.JsonRestore(),
+                ),
+            )
+        except Exception as error:  # orbax/tensorstore raise many types for a damaged file
+            first_line = (str(error).strip().splitlines() or [type(error).__name__])[0]
+            raise ValueError(
+                f"checkpoint {self.directory / str(step)} cannot be read: {first_line[:200]}"
+            ) from error
+        state = jax.tree.unflatten(jax.tree.structure(like), jax.tree.leaves(restored.state))
+        return state, dict(restored.record)
+
+    def close(self) -> None:
+        """Waits for pending saves and releases orbax's resources."""
+        self.manager.wait_until_finished()
+        self.manager.close()
+
+
+def _quiet_orbax() -> None:
+    """orbax and tensorstore log every save at INFO/WARNING through absl; a run prints its own
+    one line per checkpoint instead."""
+    for name in ("absl", "orbax", "jax._src.distributed"):
+        logging.getLogger(name).setLevel(logging.ERROR)

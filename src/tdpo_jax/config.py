@@ -11,8 +11,14 @@ import ast
 import dataclasses
 import inspect
 import textwrap
+import typing
 from collections.abc import Iterable
 from typing import Any, Literal, NamedTuple
+
+import jax
+import numpy as np
+
+from tdpo_jax.fields import check_dataclass, check_ranges, check_value
 
 PerturbationMode = Literal["reference", "coverage"]
 
@@ -87,75 +93,85 @@ def for_env(env: Any, **overrides: Any) -> tuple[TDPOConfig, HParams]:
     `horizon` and `discount` for it.
 
     Raises:
-      ValueError: an override names no field of TDPOConfig or HParams.
+      ValueError: an override names no field of TDPOConfig or HParams, or has a bad type or value
+        (`validate`).
     """
     values = {**getattr(env, "tdpo_defaults", {}), **overrides}
     unknown = sorted(set(values) - _STATIC_FIELDS - _FLOAT_FIELDS)
     if unknown:
         valid = ", ".join(sorted(_STATIC_FIELDS | _FLOAT_FIELDS))
         raise ValueError(f"unknown TDPO setting(s) {unknown}; valid settings are: {valid}")
-    config = TDPOConfig(**{k: v for k, v in values.items() if k in _STATIC_FIELDS})
-    hparams = HParams(**{k: float(v) for k, v in values.items() if k in _FLOAT_FIELDS})
+    hints = typing.get_type_hints(TDPOConfig)
+    static = {k: check_value(k, v, hints[k]) for k, v in values.items() if k in _STATIC_FIELDS}
+    floats = {k: check_value(k, v, float) for k, v in values.items() if k in _FLOAT_FIELDS}
+    config, hparams = TDPOConfig(**static), HParams(**floats)
     validate(config, hparams)
     return config, hparams
 
 
 def validate(config: TDPOConfig, hparams: HParams) -> None:
-    """Raises ValueError naming the first out-of-range setting and its valid range."""
-    checks = [
-        ("horizon", config.horizon, config.horizon >= 1, "an integer ≥ 1"),
-        ("num_pairs", config.num_pairs, config.num_pairs >= 1, "an integer ≥ 1"),
-        ("window", config.window, 1 <= config.window <= config.horizon, "1 ≤ window ≤ horizon"),
-        (
-            "branches_per_base",
-            config.branches_per_base,
-            config.branches_per_base >= 1
-            and config.num_pairs % config.branches_per_base == 0
-            and (config.branches_per_base == 1 or config.perturbation == "reference"),
-            f"≥ 1, dividing num_pairs={config.num_pairs}, and 1 unless perturbation='reference'",
+    """Raises ValueError naming the first bad setting (type or range) and what is valid.
+
+    `hparams` may hold arrays (a sweep's lanes): every element is checked.
+    """
+    validate_config(config)
+    validate_hparams(hparams)
+
+
+def validate_config(config: TDPOConfig) -> None:
+    """Types and ranges of the static settings; raises ValueError naming the first bad one."""
+    check_dataclass(config)
+    n = config.num_pairs
+    k_ok = config.branches_per_base >= 1 and n % config.branches_per_base == 0
+    k_ok = k_ok and (config.branches_per_base == 1 or config.perturbation == "reference")
+    ranges = {
+        "horizon": (lambda v: v >= 1, "an integer ≥ 1"),
+        "num_pairs": (lambda v: v >= 1, "an integer ≥ 1"),
+        "window": (lambda v: 1 <= v <= config.horizon, "1 ≤ window ≤ horizon"),
+        "branches_per_base": (
+            lambda _: k_ok,
+            f"≥ 1, dividing num_pairs={n}, and 1 unless perturbation='reference'",
         ),
-        (
-            "perturbation",
-            config.perturbation,
-            config.perturbation in ("reference", "coverage"),
-            "'reference' or 'coverage'",
-        ),
-        ("cg_max_iterations", config.cg_max_iterations, config.cg_max_iterations >= 1, "≥ 1"),
-        (
-            "line_search_num_coefs",
-            config.line_search_num_coefs,
-            config.line_search_num_coefs >= 2,
-            "≥ 2 (the smallest set is {1, 0})",
-        ),
-        ("line_search_states", config.line_search_states, config.line_search_states >= 1, "≥ 1"),
-        (
-            "hidden_sizes",
-            config.hidden_sizes,
-            len(config.hidden_sizes) >= 1 and all(w >= 1 for w in config.hidden_sizes),
+        "hidden_sizes": (
+            lambda v: len(v) >= 1 and all(w >= 1 for w in v),
             "one or more positive widths",
         ),
-        ("discount", hparams.discount, 0.0 < hparams.discount < 1.0, "0 < discount < 1"),
-        ("wasserstein_coef", hparams.wasserstein_coef, hparams.wasserstein_coef > 0, "> 0"),
-        ("sensitivity_coef", hparams.sensitivity_coef, hparams.sensitivity_coef >= 0, "≥ 0"),
-        (
-            "trust_region_radius",
-            hparams.trust_region_radius,
-            hparams.trust_region_radius > 0,
-            "> 0",
-        ),
-        ("cg_damping", hparams.cg_damping, hparams.cg_damping >= 0, "≥ 0"),
-        ("cg_residual_tol", hparams.cg_residual_tol, hparams.cg_residual_tol >= 0, "≥ 0"),
-        (
-            "init_exploration_std",
-            hparams.init_exploration_std,
-            hparams.init_exploration_std > 0,
-            "> 0",
-        ),
-        ("explorer_lr", hparams.explorer_lr, hparams.explorer_lr >= 0, "≥ 0"),
-    ]
-    for name, value, ok, valid in checks:
-        if not ok:
-            raise ValueError(f"invalid {name}={value!r}; valid: {valid}")
+        "cg_max_iterations": (lambda v: v >= 1, "≥ 1"),
+        "line_search_num_coefs": (lambda v: v >= 2, "≥ 2 (the smallest set is {1, 0})"),
+        "line_search_states": (lambda v: v >= 1, "≥ 1"),
+    }
+    check_ranges(config, ranges)
+
+
+# HParams field → (check of one finite value, what is valid).
+HPARAM_RANGES = {
+    "discount": (lambda v: 0.0 < v < 1.0, "0 < discount < 1"),
+    "wasserstein_coef": (lambda v: v > 0, "a finite number > 0"),
+    "sensitivity_coef": (lambda v: v >= 0, "a finite number ≥ 0"),
+    "trust_region_radius": (lambda v: v > 0, "a finite number > 0"),
+    "cg_damping": (lambda v: v >= 0, "a finite number ≥ 0"),
+    "cg_residual_tol": (lambda v: v >= 0, "a finite number ≥ 0"),
+    "init_exploration_std": (lambda v: v > 0, "a finite number > 0"),
+    "explorer_lr": (lambda v: v >= 0, "a finite number ≥ 0"),
+}
+
+
+def validate_hparams(hparams: HParams) -> None:
+    """Every element of every field is a finite real number in range; else a ValueError naming
+    the field, the bad value (and its lane, for arrays) and the valid range. Traced values (under
+    `jit`) cannot be checked and are skipped."""
+    for name, value in hparams._asdict().items():
+        if isinstance(value, jax.core.Tracer):
+            continue
+        values = np.asarray(value)
+        ok, valid = HPARAM_RANGES[name]
+        if values.dtype.kind not in "fiu":
+            raise ValueError(f"invalid {name}={value!r}; valid: a number, {valid}")
+        flat_values = values.astype(np.float64).ravel()
+        for lane, v in enumerate(flat_values):
+            if not (np.isfinite(v) and ok(v)):
+                where = f" (lane {lane})" if values.ndim else ""
+                raise ValueError(f"invalid {name}={v!r}{where}; valid: {valid}")
 
 
 def field_docs(cls: type) -> dict[str, str]:

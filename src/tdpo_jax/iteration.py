@@ -15,7 +15,7 @@ import jax.numpy as jnp
 from brax.envs.base import Env
 from jax.flatten_util import ravel_pytree
 
-from tdpo_jax import counter, devine, explorer, metric
+from tdpo_jax import counter, devine, explorer, guard, metric
 from tdpo_jax.cg import CGInfo, conjugate_gradient
 from tdpo_jax.config import HParams, TDPOConfig
 from tdpo_jax.counter import Counter64
@@ -35,6 +35,7 @@ class TrainState(NamedTuple):
     iteration: jax.Array  # []  int32
     env_steps: Counter64  # every simulated step: base + perturbed + line search
     counted_steps: Counter64  # base-trajectory steps only (the reference's x-axis)
+    consecutive_rejections: jax.Array  # []  int32, iterations rejected in a row (tdpo_jax.guard)
 
 
 class IterationMetrics(NamedTuple):
@@ -56,6 +57,9 @@ class IterationMetrics(NamedTuple):
     w2: jax.Array  # []  (c·α)²·xᵀAx (w2_val)
     predicted_gain: jax.Array  # []  c·α·gᵀx (policy_adv)
     line_search_gain: jax.Array  # []  normalised mean payoff of the chosen c minus that of c = 0
+    rejected: jax.Array  # []  bool, the update held a non-finite value and was not applied
+    consecutive_rejections: jax.Array  # []  int32, rejections in a row up to this iteration
+    nonfinite_mask: jax.Array  # []  int32, tdpo_jax.guard.NONFINITE_* bits (0: all finite)
     env_steps: Counter64
     counted_steps: Counter64
 
@@ -86,6 +90,7 @@ def init_train_state(env: Env, config: TDPOConfig, key: jax.Array, hparams: HPar
         iteration=jnp.zeros((), jnp.int32),
         env_steps=counter.zero_counter(),
         counted_steps=counter.zero_counter(),
+        consecutive_rejections=jnp.zeros((), jnp.int32),
     )
 
 
@@ -123,6 +128,7 @@ def make_iteration(
         flat_grad, direction, cg_info = solve_direction(state.params, batch, config, hparams)
         alpha = max_step_scale(cg_info.xAx, hparams)
         scale_norm = normalizer(hparams.discount, config.horizon)
+        search_payoffs = None
         if config.line_search:
             params, search = line_search(
                 env, state.params, direction, alpha, key_search, config, hparams
@@ -130,6 +136,7 @@ def make_iteration(
             coef = search.best_coef
             mean_payoffs = jnp.mean(search.payoffs, axis=1)
             search_gain = scale_norm * (mean_payoffs[search.best_index] - mean_payoffs[0])
+            search_payoffs = search.payoffs
         else:
             flat, unravel = ravel_pytree(state.params)
             coef = jnp.ones((), flat.dtype)
@@ -140,6 +147,19 @@ def make_iteration(
             new_explorer = explorer.update_explorer(
                 state.explorer, batch.offset, batch.advantage, hparams.explorer_lr
             )
+        # --- non-finite guard (tdpo_jax.guard): a NaN/inf anywhere rejects the whole update ---
+        nonfinite = guard.nonfinite_mask(
+            sample=batch,
+            direction=(flat_grad, direction, cg_info.xAx, alpha),
+            search=search_payoffs,
+            update=(params, new_explorer),
+        )
+        params, new_explorer = guard.keep_if_finite(
+            nonfinite, (state.params, state.explorer), (params, new_explorer)
+        )
+        rejected = nonfinite != 0
+        rejections = jnp.where(rejected, state.consecutive_rejections + 1, 0).astype(jnp.int32)
+        # --- end of the non-finite guard ---
         env_steps = counter.add(state.env_steps, increment)
         counted_steps = counter.add(state.counted_steps, jnp.sum(batch.base_steps))
         step = coef * alpha
@@ -160,6 +180,9 @@ def make_iteration(
             w2=step**2 * cg_info.xAx,
             predicted_gain=step * jnp.vdot(flat_grad, direction),
             line_search_gain=search_gain,
+            rejected=rejected,
+            consecutive_rejections=rejections,
+            nonfinite_mask=nonfinite,
             env_steps=env_steps,
             counted_steps=counted_steps,
         )
@@ -170,6 +193,7 @@ def make_iteration(
             iteration=state.iteration + 1,
             env_steps=env_steps,
             counted_steps=counted_steps,
+            consecutive_rejections=rejections,
         )
         return new_state, metrics
 

@@ -8,12 +8,17 @@ are: `{"fc1": {"weight": [64, obs], "bias": [64]}, "fc2": {...}, "fc3_mu": {"wei
 
 from __future__ import annotations
 
+import io
+import re
+import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from tdpo_jax.rundir import write_atomic
 
 Params = dict[str, dict[str, jax.Array]]
 
@@ -75,31 +80,91 @@ def policy_shapes(params: Params) -> tuple[int, int, tuple[int, ...]]:
     return obs_size, params[names[-1]]["weight"].shape[0], hidden
 
 
+def check_finite(params: Params, what: str = "policy") -> None:
+    """Raises ValueError if any parameter is NaN or inf (naming the first such layer)."""
+    for layer, d in params.items():
+        for kind, v in d.items():
+            if not np.all(np.isfinite(np.asarray(v))):
+                raise ValueError(
+                    f"{what} is not finite: {layer}.{kind} holds NaN or inf; a non-finite policy "
+                    "is never saved or evaluated"
+                )
+
+
 def save_policy(path: str | Path, params: Params) -> None:
-    """Saves a policy as a flat .npz with the reference's keys (`fc1.weight`, …)."""
+    """Saves a policy as a flat .npz with the reference's keys (`fc1.weight`, …), atomically
+    (a temporary file renamed), and never a non-finite one.
+
+    Raises:
+      ValueError: a parameter is NaN or inf (nothing is written).
+    """
+    check_finite(params, f"policy for {path}")
     flat = {
         f"{layer}.{kind}": np.asarray(v) for layer, d in params.items() for kind, v in d.items()
     }
-    np.savez(path, **flat)
+    buffer = io.BytesIO()
+    np.savez(buffer, **flat)
+    write_atomic(path, buffer.getvalue())
 
 
 def load_policy(path: str | Path, dtype: jnp.dtype | None = None) -> Params:
     """Loads a policy .npz (ours, or a reference agent converted from a torch state_dict).
 
     Raises:
-      ValueError: the file's keys are not `<layer>.weight` / `<layer>.bias` pairs of an MLP.
+      ValueError: the file is no readable .npz, or its arrays are not the `<layer>.weight` /
+        `<layer>.bias` pairs of one MLP (fc1 … fc<n>_mu, each layer's input the previous one's
+        output).
     """
-    with np.load(path) as data:
-        flat = {key: data[key] for key in data.files}
+    flat = _read_npz(path)
     params: Params = {}
     for key, value in flat.items():
         layer, _, kind = key.partition(".")
-        if kind not in ("weight", "bias") or not layer.startswith("fc"):
+        if kind not in ("weight", "bias") or not re.fullmatch(r"fc[1-9][0-9]*(_mu)?", layer):
             raise ValueError(
                 f"{path}: unexpected key {key!r}; expected keys like 'fc1.weight', 'fc1.bias', "
                 "'fc3_mu.weight' (PyTorch convention y = W x + b)"
             )
+        if value.dtype.kind != "f":
+            raise ValueError(f"{path}: {key} has dtype {value.dtype}; expected floats")
         params.setdefault(layer, {})[kind] = jnp.asarray(value, dtype=dtype)
-    if not any(name.endswith("_mu") for name in params):
-        raise ValueError(f"{path}: no output layer 'fc<k>_mu' among {sorted(params)}")
+    _check_layers(params, path)
     return params
+
+
+def _read_npz(path: str | Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if not hasattr(data, "files"):
+                raise ValueError("a single array (.npy), not an .npz archive")
+            return {key: data[key] for key in data.files}
+    except FileNotFoundError:
+        raise FileNotFoundError(f"policy file {str(path)!r} does not exist") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as error:
+        raise ValueError(
+            f"{path} is not a readable policy .npz ({str(error) or type(error).__name__})"
+        ) from None
+
+
+def _check_layers(params: Params, path: str | Path) -> None:
+    """fc1 … fc<n>_mu, each with a 2-D weight and a matching bias, chained in → out."""
+    names = sorted(params, key=lambda name: int(name[2:].split("_")[0]))
+    expected = layer_names(len(names) - 1) if names else ["fc1_mu"]
+    if names != expected:
+        raise ValueError(f"{path}: layers {names}; expected {expected} (the output is fc<n>_mu)")
+    width = None
+    for name in names:
+        missing = sorted({"weight", "bias"} - set(params[name]))
+        if missing:
+            raise ValueError(f"{path}: layer {name} has no {' or '.join(missing)}")
+        weight, bias = params[name]["weight"], params[name]["bias"]
+        if weight.ndim != 2 or bias.shape != (weight.shape[0],):
+            raise ValueError(
+                f"{path}: {name}.weight {weight.shape} and {name}.bias {bias.shape} do not "
+                "match; expected [out, in] and [out]"
+            )
+        if width is not None and weight.shape[1] != width:
+            raise ValueError(
+                f"{path}: {name}.weight takes {weight.shape[1]} inputs but the previous layer "
+                f"gives {width}"
+            )
+        width = weight.shape[0]

@@ -8,8 +8,8 @@ the reference's values; `--help` after `--env NAME` shows that env's values as t
 from __future__ import annotations
 
 import dataclasses
-import datetime
 import json
+import os
 import sys
 import typing
 from pathlib import Path
@@ -17,29 +17,58 @@ from typing import Annotated, Any
 
 import tyro
 
-from tdpo_jax.cli import enable_x64, parse_env_options, run_or_exit
+from tdpo_jax.cli import enable_x64, exit_with_error, parse_env_options, run_or_exit
 
 
 @dataclasses.dataclass(frozen=True)
 class RunArgs:
-    """Train TDPO on a registered environment; writes metrics, plots and the policy to a run dir."""
+    """Train TDPO on a registered environment; writes metrics, checkpoints, logs and the policy to
+    a run directory. `--resume RUN_DIR` continues an interrupted run."""
 
-    env: str
-    """Registered environment name (the list: `python -m tdpo_jax.envs`)."""
-    iterations: int = 100
-    """TDPO iterations to run."""
-    chunk: int = 10
-    """Iterations per jitted chunk; progress is printed and metrics written between chunks."""
-    seed: int = 0
-    """PRNG seed of the policy initialisation and of all sampling."""
+    env: str | None = None
+    """Registered environment name (the list: `python -m tdpo_jax.envs`); required unless
+    --resume."""
+    iterations: int | None = None
+    """TDPO iterations in total (default 100; with --resume, the run's own)."""
+    num_timesteps: int | None = None
+    """Budget in env steps instead of --iterations (rounded up to whole iterations; every
+    iteration simulates the same number of steps)."""
+    chunk: int | None = None
+    """Iterations per jitted chunk (progress, metrics and checkpoints happen between chunks);
+    default: one iteration first, then chunks of about --chunk-seconds."""
+    chunk_seconds: float = 20.0
+    """Wall seconds per chunk when --chunk is not given."""
+    seed: int | None = None
+    """PRNG seed of the policy initialisation and of all sampling (default 0)."""
     run_dir: Path | None = None
-    """Output directory (default: runs/<env>-seed<seed>-<timestamp>)."""
+    """Output directory (default: runs/<env>-seed<seed>-<date>-<time>-<random>); must not exist
+    or be empty, unless --overwrite."""
+    overwrite: bool = False
+    """Replace the run in an existing --run-dir (only a run's own files are removed)."""
+    resume: Path | None = None
+    """Continue the run in this directory from its latest checkpoint, with its saved settings;
+    ends bit-identical to an uninterrupted run."""
+    allow_config_change: bool = False
+    """With --resume: accept settings that differ from the run's saved ones."""
     x64: bool = False
-    """Compute in float64, as the reference does (slower on GPUs)."""
+    """Compute in float64, as the reference does (slower on GPUs); --resume keeps the run's."""
     env_option: tuple[str, ...] = ()
     """Environment config overrides as KEY=VALUE (e.g. --env-option dt=0.01)."""
+    log: str = "tensorboard"
+    """Extra metric sinks, comma-separated: tensorboard (<run_dir>/tensorboard), wandb (needs
+    `pip install wandb`; project from WANDB_PROJECT), or none. stdout and metrics.jsonl are
+    always written."""
     checkpoint: bool = True
-    """Save the final TrainState with orbax under <run_dir>/checkpoint."""
+    """Save checkpoints (the whole TrainState, orbax) under <run_dir>/checkpoint; needed to
+    resume."""
+    checkpoint_every_s: float = 600.0
+    """Save a checkpoint when this many wall seconds passed since the last one."""
+    checkpoint_every: int | None = None
+    """Also save every this many iterations (chunks end on these iterations)."""
+    keep_checkpoints: int = 3
+    """How many of the latest checkpoints to keep."""
+    max_rejections: int = 10
+    """Stop with an error after this many consecutive iterations rejected for NaN/inf."""
 
 
 def tdpo_flag_fields(env_defaults: dict[str, Any] | None, env_name: str | None) -> list[tuple]:
@@ -122,7 +151,8 @@ def peek_env_defaults(argv: list[str]) -> tuple[str | None, dict[str, Any] | Non
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Entry point of `python -m tdpo_jax.train`; exits 2 with one line on bad input."""
+    """Entry point of `python -m tdpo_jax.train`; exits 2 with one line on bad input, 3 when
+    training stops on non-finite values, 130 / 143 after SIGINT / SIGTERM (state saved)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     env_name, env_defaults = (
         peek_env_defaults(argv) if "--help" in argv or "-h" in argv else (None, None)
@@ -133,44 +163,109 @@ def main(argv: list[str] | None = None) -> None:
         prog="python -m tdpo_jax.train",
         description=RunArgs.__doc__,
     )
-    enable_x64(args.x64)
-    run_or_exit(lambda: _run(args))
+    from tdpo_jax.signals import EXIT_STATUS
+    from tdpo_jax.train import NonFiniteError, TrainingInterrupted
+
+    try:
+        run_or_exit(lambda: _run(args))
+    except NonFiniteError as error:
+        exit_with_error(str(error), status=3)
+    except TrainingInterrupted as stop:
+        # The device may still be running the chunk that was cut short; a normal exit would wait
+        # for it. Everything is saved and closed by now, so leave at once.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(EXIT_STATUS.get(stop.reason, 130))
 
 
 def _run(args: Any) -> None:
+    from tdpo_jax.progress import parse_log_targets
+    from tdpo_jax.run import RunOptions
+
+    options = RunOptions(
+        chunk_size=args.chunk,
+        chunk_seconds=args.chunk_seconds,
+        log=parse_log_targets(args.log),
+        checkpoint=args.checkpoint,
+        checkpoint_every_s=args.checkpoint_every_s,
+        checkpoint_every=args.checkpoint_every,
+        keep_checkpoints=args.keep_checkpoints,
+        max_consecutive_rejections=args.max_rejections,
+    )
+    options.validate()
+    if args.resume is not None:
+        _resume(args, options)
+    else:
+        _new_run(args, options)
+
+
+def _tdpo_overrides(args: Any) -> dict[str, Any]:
+    run_fields = {f.name for f in dataclasses.fields(RunArgs)}
+    return {
+        f.name: getattr(args, f.name)
+        for f in dataclasses.fields(args)
+        if f.name not in run_fields and getattr(args, f.name) is not None
+    }
+
+
+def _new_run(args: Any, options: Any) -> None:
     import jax
 
     from tdpo_jax import envs
     from tdpo_jax.config import for_env
     from tdpo_jax.run import run_training
 
-    if args.iterations < 1 or args.chunk < 1:
-        raise ValueError(f"--iterations {args.iterations} and --chunk {args.chunk} must be ≥ 1")
-    env = envs.make(args.env, **parse_env_options(args.env_option))
-    run_fields = {f.name for f in dataclasses.fields(RunArgs)}
-    overrides = {
-        f.name: getattr(args, f.name)
-        for f in dataclasses.fields(args)
-        if f.name not in run_fields and getattr(args, f.name) is not None
-    }
-    config, hparams = for_env(env, **overrides)
-    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    run_dir = args.run_dir or Path("runs") / f"{args.env}-seed{args.seed}-{stamp}"
-    print(
-        f"tdpo_jax: env {args.env} on {jax.devices()[0].platform} "
-        f"({jax.devices()[0].device_kind}), run dir {run_dir}"
-    )
+    if args.env is None:
+        raise ValueError("--env NAME is required (or --resume RUN_DIR)")
+    if args.allow_config_change:
+        raise ValueError("--allow-config-change goes with --resume RUN_DIR")
+    enable_x64(args.x64)
+    env_options = parse_env_options(args.env_option)
+    env = envs.make(args.env, **env_options)
+    config, hparams = for_env(env, **_tdpo_overrides(args))
+    iterations = args.iterations if args.num_timesteps is not None else (args.iterations or 100)
+    device = jax.devices()[0]
+    print(f"tdpo_jax: env {args.env} on {device.platform} ({device.device_kind})")
     print("config: " + json.dumps(dataclasses.asdict(config)))
     print("hparams: " + json.dumps(hparams._asdict()))
     run_training(
         env,
         config,
         hparams,
-        seed=args.seed,
-        num_iterations=args.iterations,
-        chunk_size=args.chunk,
-        run_dir=run_dir,
+        seed=0 if args.seed is None else args.seed,
         env_name=args.env,
-        env_options=parse_env_options(args.env_option),
-        save_checkpoint=args.checkpoint,
+        num_iterations=iterations,
+        num_timesteps=args.num_timesteps,
+        run_dir=args.run_dir,
+        env_options=env_options,
+        options=options,
+        overwrite=args.overwrite,
+    )
+
+
+def _resume(args: Any, options: Any) -> None:
+    from tdpo_jax.run import resume_training
+    from tdpo_jax.rundir import read_run_config
+
+    if args.run_dir is not None or args.overwrite:
+        raise ValueError("--resume RUN_DIR continues that directory: drop --run-dir/--overwrite")
+    record = read_run_config(args.resume)
+    enable_x64(args.x64 or bool(record.get("x64")))
+    changes = _tdpo_overrides(args)
+    if args.env is not None:
+        changes["env"] = args.env
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    if args.env_option:
+        changes["env_options"] = {
+            **record.get("env_options", {}),
+            **parse_env_options(args.env_option),
+        }
+    resume_training(
+        args.resume,
+        num_iterations=args.iterations,
+        num_timesteps=args.num_timesteps,
+        options=options,
+        changes=changes,
+        allow_config_change=args.allow_config_change,
     )

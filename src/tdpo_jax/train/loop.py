@@ -1,0 +1,160 @@
+"""`fit`: the host loop that runs jitted chunks and reports, saves and checks between them."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env
+
+from tdpo_jax import counter, guard
+from tdpo_jax.config import HParams, TDPOConfig, validate
+from tdpo_jax.iteration import TrainState, init_train_state, steps_per_iteration
+from tdpo_jax.progress import JsonlSink, PrintProgress, ProgressFn, grouped
+from tdpo_jax.train.dispatch import ChunkRunner, ChunkSizer
+from tdpo_jax.train.program import iterations_for_budget, metrics_to_rows
+
+
+class NonFiniteError(RuntimeError):
+    """Too many consecutive iterations were rejected for non-finite values."""
+
+
+def fit(
+    env: Env,
+    config: TDPOConfig,
+    hparams: HParams,
+    key: jax.Array,
+    num_iterations: int | None = None,
+    chunk_size: int | None = 10,
+    metrics_path: str | Path | None = None,
+    log: Callable[[str], None] = print,
+    state: TrainState | None = None,
+    *,
+    num_timesteps: int | None = None,
+    progress_fn: ProgressFn | None = None,
+    checkpoints: Any = None,
+    should_stop: Callable[[], Any] | None = None,
+    chunk_seconds: float = 20.0,
+    max_consecutive_rejections: int = 10,
+    heartbeat_s: float = 60.0,
+) -> tuple[TrainState, list[dict[str, Any]]]:
+    """Trains in jitted chunks; between chunks reports every iteration, saves, checks.
+
+    Args:
+      env, config, hparams, key: what to train, how, and the seed (`key` is unused if `state`).
+      num_iterations: iterations to run in this call; or give `num_timesteps` instead.
+      chunk_size: iterations per jitted chunk; None sizes chunks by wall time (one iteration
+        first, then about `chunk_seconds` each; `tdpo_jax.train.dispatch`).
+      metrics_path: append each iteration's flat row to this JSONL file.
+      log: text messages (compile times, heartbeats, and the progress line if no progress_fn).
+      state: continue from this state (e.g. a restored checkpoint) instead of a fresh one.
+      num_timesteps: a budget in env steps for this call, rounded up to whole iterations.
+      progress_fn: `progress_fn(env_steps, metrics)` per iteration with the grouped metrics of
+        `tdpo_jax.progress` (default: one printed line per chunk through `log`).
+      checkpoints: a `tdpo_jax.checkpoint.RunCheckpoints`: saves when due, on a stop request and
+        at the end.
+      should_stop: polled while the device works; a truthy return (its reason) stops training
+        with `TrainingInterrupted` after saving the last completed state.
+      max_consecutive_rejections: stop with NonFiniteError after this many rejected iterations
+        in a row (`tdpo_jax.guard`).
+      heartbeat_s: seconds between "still running" lines during a long chunk or compile.
+    Returns:
+      (final TrainState, one flat row per iteration run).
+    Raises:
+      ValueError: a bad setting, before anything runs. On any exception after that the rows
+        stay on disk and the state reached is attached as `exc.train_state`.
+    """
+    validate(config, hparams)
+    total = _budget(env, config, num_iterations, num_timesteps, max_consecutive_rejections)
+    align = getattr(checkpoints, "every_iterations", None)
+    sizer = ChunkSizer(chunk_size, chunk_seconds, align=align)
+    hparams = HParams(*(jnp.asarray(h, jnp.zeros(()).dtype) for h in hparams))
+    state = init_train_state(env, config, key, hparams) if state is None else state
+    runner = ChunkRunner(env, config, should_stop, log, heartbeat_s)
+    per_iteration = steps_per_iteration(config, env.action_size)
+    jsonl = JsonlSink(metrics_path) if metrics_path is not None else None
+    report = progress_fn or PrintProgress(log)
+    rows: list[dict[str, Any]] = []
+    start, seconds_per_iteration = time.perf_counter(), None
+    try:
+        while len(rows) < total:
+            size = sizer.next(
+                total - len(rows), int(state.iteration), seconds_per_iteration, runner.compiled
+            )
+            new_state, metrics, seconds = runner.run(size, state, hparams)
+            chunk_rows = metrics_to_rows(metrics, int(state.iteration))
+            elapsed = time.perf_counter() - start
+            for i, row in enumerate(chunk_rows):
+                row["wall_time_s"] = seconds / size
+                row["elapsed_s"] = elapsed - seconds + (i + 1) * seconds / size
+                metrics_dict = grouped(row, per_iteration, chunk_end=i == size - 1)
+                if jsonl is not None:
+                    jsonl(row["env_steps"], metrics_dict)
+                report(row["env_steps"], metrics_dict)
+            rows.extend(chunk_rows)
+            state, seconds_per_iteration = new_state, seconds / size
+            _check_rejections(chunk_rows, max_consecutive_rejections)
+            if checkpoints is not None and checkpoints.due(int(state.iteration)):
+                checkpoints.save(state, _progress_record(state, rows, jsonl))
+    except BaseException as exc:
+        _save_on_the_way_out(exc, state, rows, jsonl, checkpoints, log)
+        raise
+    if checkpoints is not None:
+        checkpoints.save(state, _progress_record(state, rows, jsonl), wait=True)
+    return state, rows
+
+
+def _budget(
+    env: Env, config: TDPOConfig, iterations: int | None, timesteps: int | None, limit: int
+) -> int:
+    """Iterations to run from the two budgets (exactly one given); checks the other counts."""
+    if (iterations is None) == (timesteps is None):
+        raise ValueError(
+            f"give exactly one of num_iterations={iterations} and num_timesteps={timesteps}"
+        )
+    if iterations is not None and iterations < 1:
+        raise ValueError(f"num_iterations={iterations} must be ≥ 1")
+    if limit < 1:
+        raise ValueError(f"max_consecutive_rejections={limit} must be ≥ 1")
+    return iterations if iterations is not None else iterations_for_budget(env, config, timesteps)
+
+
+def _check_rejections(rows: list[dict[str, Any]], limit: int) -> None:
+    last = rows[-1]
+    if last["consecutive_rejections"] >= limit:
+        first = last["iteration"] - last["consecutive_rejections"] + 1
+        raise NonFiniteError(
+            f"{last['consecutive_rejections']} consecutive iterations ({first}-{last['iteration']})"
+            f" were rejected for non-finite values in {guard.describe(last['nonfinite_mask'])}; "
+            "the policy is unchanged since iteration "
+            f"{first - 1}. Check the env for NaN/inf rewards or observations, or lower "
+            "trust_region_radius / init_exploration_std"
+        )
+
+
+def _progress_record(state: TrainState, rows: list, jsonl: JsonlSink | None) -> dict[str, Any]:
+    """What a checkpoint records besides the state: where the run and its metrics file stand."""
+    return {
+        "iteration": int(state.iteration),
+        "env_steps": counter.to_int(state.env_steps),
+        "metrics_bytes": jsonl.offset if jsonl is not None else None,
+    }
+
+
+def _save_on_the_way_out(exc, state, rows, jsonl, checkpoints, log) -> None:
+    """On any exception: keep the rows, checkpoint the last completed state on a stop request,
+    and attach that state to the exception."""
+    exc.train_state = state
+    exc.rows = rows
+    try:
+        if jsonl is not None:
+            jsonl.close()
+        if checkpoints is not None and isinstance(exc, KeyboardInterrupt) and rows:
+            checkpoints.save(state, _progress_record(state, rows, jsonl), wait=True)
+            log(f"saved a checkpoint at iteration {int(state.iteration)}")
+    except Exception as error:  # the original exception is what the caller must see
+        log(f"could not save on the way out: {error}")
