@@ -14,17 +14,26 @@ Each of our env classes has
 from __future__ import annotations
 
 import dataclasses
+import typing
 from typing import Any
+
+from tdpo_jax.fields import check_value
 
 
 def override_config(config: Any, overrides: dict[str, Any], env_name: str = "env") -> Any:
-    """Returns `config` with `overrides` applied; an unknown field raises a ValueError naming it."""
+    """Returns `config` with `overrides` applied; an unknown field or a value of the wrong type
+    raises a ValueError naming it (ranges: `tdpo_jax.envs.validation`)."""
     valid = [f.name for f in dataclasses.fields(config)]
     unknown = sorted(set(overrides) - set(valid))
     if unknown:
         raise ValueError(
             f"unknown option(s) {unknown} for {env_name}; valid options are: {', '.join(valid)}"
         )
+    hints = typing.get_type_hints(type(config))
+    try:  # before the config's own __post_init__ meets a value of the wrong type
+        overrides = {k: check_value(k, v, hints[k]) for k, v in overrides.items()}
+    except ValueError as error:
+        raise ValueError(f"env {env_name}: {error}") from None
     return dataclasses.replace(config, **overrides)
 
 

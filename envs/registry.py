@@ -13,6 +13,7 @@ from typing import Any
 from brax.envs.base import Env
 
 from tdpo_jax.envs.base import override_config
+from tdpo_jax.envs.validation import validate_env_config
 
 _REGISTRY: dict[str, tuple[str, dict[str, Any]]] = {}
 
@@ -40,13 +41,14 @@ def make(name: str, **overrides: Any) -> Env:
     """Builds the registered env `name`, with config fields replaced by `overrides`.
 
     Raises:
-      ValueError: unknown name (the message lists the registered ones) or unknown override
-        (the message lists the env's config fields).
+      ValueError: unknown name (the message lists the registered ones), unknown override (the
+        message lists the env's config fields), or a value of the wrong type or out of range
+        (`tdpo_jax.envs.validation`).
     """
     cls = env_class(name)
     variant = _REGISTRY[name][1]
     config = override_config(cls.default_config(), {**variant, **overrides}, env_name=name)
-    return cls(config)
+    return cls(validate_env_config(config, env_name=name))
 
 
 def _check_name(name: str) -> None:

@@ -20,55 +20,81 @@ import tyro
 from tdpo_jax.cli import enable_x64, exit_with_error, parse_env_options, run_or_exit
 
 
+def _flag(help: str, hint: str | None = None, metavar: str | None = None) -> Any:
+    """A flag's help (one paragraph), default hint and metavar (tyro's own shows `{None}|INT`)."""
+    return tyro.conf.arg(help=" ".join(help.split()), help_behavior_hint=hint, metavar=metavar)
+
+
 @dataclasses.dataclass(frozen=True)
 class RunArgs:
     """Train TDPO on a registered environment; writes metrics, checkpoints, logs and the policy to
     a run directory. `--resume RUN_DIR` continues an interrupted run."""
 
-    env: str | None = None
-    """Registered environment name (the list: `python -m tdpo_jax.envs`); required unless
-    --resume."""
-    iterations: int | None = None
-    """TDPO iterations in total (default 100; with --resume, the run's own)."""
-    num_timesteps: int | None = None
-    """Budget in env steps instead of --iterations (rounded up to whole iterations; every
-    iteration simulates the same number of steps)."""
-    chunk: int | None = None
-    """Iterations per jitted chunk (progress, metrics and checkpoints happen between chunks);
-    default: one iteration first, then chunks of about --chunk-seconds."""
+    env: Annotated[
+        str | None,
+        _flag("Registered environment name (the list: `python -m tdpo_jax.envs`).",
+              "(required unless --resume)", "NAME"),
+    ] = None  # fmt: skip
+    iterations: Annotated[
+        int | None,
+        _flag("TDPO iterations in total.", "(default: 100; with --resume: the run's own)", "INT"),
+    ] = None
+    num_timesteps: Annotated[
+        int | None,
+        _flag("Budget in env steps instead of --iterations, rounded up to whole iterations "
+              "(every iteration simulates the same number of steps).", "(default: none)", "INT"),
+    ] = None  # fmt: skip
+    chunk: Annotated[
+        int | None,
+        _flag("Iterations per jitted chunk; progress, metrics and checkpoints happen between "
+              "chunks.", "(default: one iteration, then chunks of about --chunk-seconds)",
+              "INT"),
+    ] = None  # fmt: skip
     chunk_seconds: float = 20.0
     """Wall seconds per chunk when --chunk is not given."""
-    seed: int | None = None
-    """PRNG seed of the policy initialisation and of all sampling (default 0)."""
-    run_dir: Path | None = None
-    """Output directory (default: runs/<env>-seed<seed>-<date>-<time>-<random>); must not exist
-    or be empty, unless --overwrite."""
+    seed: Annotated[
+        int | None,
+        _flag("PRNG seed of the policy initialisation and of all sampling.",
+              "(default: 0; with --resume: the run's own)", "INT"),
+    ] = None  # fmt: skip
+    run_dir: Annotated[
+        Path | None,
+        _flag("Output directory; must not exist or be empty, unless --overwrite.",
+              "(default: a new runs/<env>-seed<seed>-<date>-<time>-<random>)", "DIR"),
+    ] = None  # fmt: skip
     overwrite: bool = False
     """Replace the run in an existing --run-dir (only a run's own files are removed)."""
-    resume: Path | None = None
-    """Continue the run in this directory from its latest checkpoint, with its saved settings;
-    ends bit-identical to an uninterrupted run."""
+    resume: Annotated[
+        Path | None,
+        _flag("Continue the run in this directory from its latest checkpoint, with its saved "
+              "settings; ends bit-identical to an uninterrupted run.", "(default: a new run)",
+              "RUN_DIR"),
+    ] = None  # fmt: skip
     allow_config_change: bool = False
     """With --resume: accept settings that differ from the run's saved ones."""
     x64: bool = False
     """Compute in float64, as the reference does (slower on GPUs); --resume keeps the run's."""
     env_option: tuple[str, ...] = ()
     """Environment config overrides as KEY=VALUE (e.g. --env-option dt=0.01)."""
-    log: str = "tensorboard"
-    """Extra metric sinks, comma-separated: tensorboard (<run_dir>/tensorboard), wandb (needs
-    `pip install wandb`; project from WANDB_PROJECT), or none. stdout and metrics.jsonl are
-    always written."""
+    log: Annotated[
+        str,
+        _flag("Extra metric sinks, comma-separated: tensorboard (<run_dir>/tensorboard), wandb "
+              "(`pip install wandb`; project from WANDB_PROJECT), or none. stdout and "
+              "metrics.jsonl are always written.", None, "TARGETS"),
+    ] = "tensorboard"  # fmt: skip
     checkpoint: bool = True
-    """Save checkpoints (the whole TrainState, orbax) under <run_dir>/checkpoint; needed to
-    resume."""
+    """Save checkpoints (the whole TrainState, orbax) in <run_dir>/checkpoint; needed to resume."""
     checkpoint_every_s: float = 600.0
     """Save a checkpoint when this many wall seconds passed since the last one."""
-    checkpoint_every: int | None = None
-    """Also save every this many iterations (chunks end on these iterations)."""
+    checkpoint_every: Annotated[
+        int | None,
+        _flag("Also save every this many iterations (chunks end on them).",
+              "(default: by wall time only)", "INT"),
+    ] = None  # fmt: skip
     keep_checkpoints: int = 3
     """How many of the latest checkpoints to keep."""
     max_rejections: int = 10
-    """Stop with an error after this many consecutive iterations rejected for NaN/inf."""
+    """Stop with an error after this many consecutive iterations rejected for NaN/inf values."""
 
 
 def tdpo_flag_fields(env_defaults: dict[str, Any] | None, env_name: str | None) -> list[tuple]:
@@ -161,7 +187,7 @@ def main(argv: list[str] | None = None) -> None:
         train_args_class(env_defaults, env_name),
         args=argv,
         prog="python -m tdpo_jax.train",
-        description=RunArgs.__doc__,
+        description=" ".join(RunArgs.__doc__.split()),
     )
     from tdpo_jax.signals import EXIT_STATUS
     from tdpo_jax.train import NonFiniteError, TrainingInterrupted

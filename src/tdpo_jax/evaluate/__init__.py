@@ -16,7 +16,7 @@ import jax
 import numpy as np
 from brax.envs.base import Env
 
-from tdpo_jax.policy import Params, policy_shapes
+from tdpo_jax.policy import Params, check_finite, policy_shapes
 from tdpo_jax.rollout import RolloutResult, record_trajectory, rollout
 
 
@@ -37,6 +37,8 @@ def evaluate_policy(
       episodes: number of initial states N ≥ 1.
       horizon: T, rollout length (static).
       discount: γ.
+    Raises:
+      ValueError: `episodes` < 1, or a parameter is NaN or inf.
     Returns:
       `normalized_discounted_payoff` (mean over episodes of (1−γ)/(1−γ^T)·Σγ^t r_t) and
       `undiscounted_return` (mean Σ r_t), each with `_std`, `_min`, `_max` over episodes, plus
@@ -44,6 +46,7 @@ def evaluate_policy(
     """
     if episodes < 1:
         raise ValueError(f"episodes must be ≥ 1, got {episodes}")
+    check_finite(params)  # a NaN policy would score a plausible-looking number on some envs
     keys = jax.random.split(key, episodes)
     result = _batched_rollout(env, horizon, params, keys, discount)
     # γ = 1 (an undiscounted average) is the limit (1−γ)/(1−γ^T) → 1/T.
