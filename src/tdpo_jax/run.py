@@ -149,6 +149,7 @@ def run_training(
         "device": f"{device.platform}:{device.device_kind}",
         "x64": bool(jax.config.jax_enable_x64),
         "run_id": secrets.token_hex(8),
+        "run_options": dataclasses.asdict(options),  # a resumed run keeps them
     }
     write_atomic(run_dir / "config.json", json.dumps(record, indent=2))
     return _train_into(Path(run_dir), env, config, hparams, record, None, target, options)
@@ -159,7 +160,7 @@ def resume_training(
     *,
     num_iterations: int | None = None,
     num_timesteps: int | None = None,
-    options: RunOptions = RunOptions(),
+    options: RunOptions | dict[str, Any] | None = None,
     changes: dict[str, Any] | None = None,
     allow_config_change: bool = False,
 ) -> tuple[TrainState, dict[str, Any]]:
@@ -167,6 +168,7 @@ def resume_training(
     to `num_iterations` / `num_timesteps` in total); metrics.jsonl is cut back to that checkpoint.
 
     Args:
+      options: RunOptions to use, or a dict of the ones to change; None: the run's own.
       changes: settings that differ from the saved ones ("env", "seed", "env_options" or TDPO
         field names); refused unless `allow_config_change`.
     Raises:
@@ -175,7 +177,12 @@ def resume_training(
     """
     run_dir = Path(run_dir)
     record = read_run_config(run_dir)
+    if not isinstance(options, RunOptions):
+        saved = {**record.get("run_options", {}), **(options or {})}
+        saved["log"] = tuple(saved.get("log", RunOptions.log))
+        options = RunOptions(**saved)
     options.validate()
+    record["run_options"] = dataclasses.asdict(options)
     if bool(record.get("x64", False)) != bool(jax.config.jax_enable_x64):
         want = "with" if record.get("x64") else "without"
         raise ValueError(f"--resume {run_dir}: that run computed {want} --x64; resume it so")

@@ -50,8 +50,10 @@ class RunArgs:
               "chunks.", "(default: one iteration, then chunks of about --chunk-seconds)",
               "INT"),
     ] = None  # fmt: skip
-    chunk_seconds: float = 20.0
-    """Wall seconds per chunk when --chunk is not given."""
+    chunk_seconds: Annotated[
+        float | None,
+        _flag("Wall seconds per chunk when --chunk is not given.", "(default: 20)", "FLOAT"),
+    ] = None
     seed: Annotated[
         int | None,
         _flag("PRNG seed of the policy initialisation and of all sampling.",
@@ -77,24 +79,31 @@ class RunArgs:
     env_option: tuple[str, ...] = ()
     """Environment config overrides as KEY=VALUE (e.g. --env-option dt=0.01)."""
     log: Annotated[
-        str,
+        str | None,
         _flag("Extra metric sinks, comma-separated: tensorboard (<run_dir>/tensorboard), wandb "
               "(`pip install wandb`; project from WANDB_PROJECT), or none. stdout and "
-              "metrics.jsonl are always written.", None, "TARGETS"),
-    ] = "tensorboard"  # fmt: skip
+              "metrics.jsonl are always written.", "(default: tensorboard)", "TARGETS"),
+    ] = None  # fmt: skip
     checkpoint: bool = True
     """Save checkpoints (the whole TrainState, orbax) in <run_dir>/checkpoint; needed to resume."""
-    checkpoint_every_s: float = 600.0
-    """Save a checkpoint when this many wall seconds passed since the last one."""
+    checkpoint_every_s: Annotated[
+        float | None,
+        _flag("Save a checkpoint when this many wall seconds passed since the last one.",
+              "(default: 600)", "FLOAT"),
+    ] = None  # fmt: skip
     checkpoint_every: Annotated[
         int | None,
         _flag("Also save every this many iterations (chunks end on them).",
               "(default: by wall time only)", "INT"),
     ] = None  # fmt: skip
-    keep_checkpoints: int = 3
-    """How many of the latest checkpoints to keep."""
-    max_rejections: int = 10
-    """Stop with an error after this many consecutive iterations rejected for NaN/inf values."""
+    keep_checkpoints: Annotated[
+        int | None, _flag("How many of the latest checkpoints to keep.", "(default: 3)", "INT")
+    ] = None
+    max_rejections: Annotated[
+        int | None,
+        _flag("Stop with an error after this many consecutive iterations rejected for NaN/inf "
+              "values.", "(default: 10)", "INT"),
+    ] = None  # fmt: skip
 
 
 def tdpo_flag_fields(env_defaults: dict[str, Any] | None, env_name: str | None) -> list[tuple]:
@@ -204,25 +213,37 @@ def main(argv: list[str] | None = None) -> None:
         os._exit(EXIT_STATUS.get(stop.reason, 130))
 
 
+# RunArgs flag → RunOptions field: the run options a flag sets (unset flags: the run's own on
+# --resume, else RunOptions' defaults).
+_OPTION_FLAGS = {
+    "chunk": "chunk_size",
+    "chunk_seconds": "chunk_seconds",
+    "log": "log",
+    "checkpoint_every_s": "checkpoint_every_s",
+    "checkpoint_every": "checkpoint_every",
+    "keep_checkpoints": "keep_checkpoints",
+    "max_rejections": "max_consecutive_rejections",
+}
+
+
 def _run(args: Any) -> None:
     from tdpo_jax.progress import parse_log_targets
     from tdpo_jax.run import RunOptions
 
-    options = RunOptions(
-        chunk_size=args.chunk,
-        chunk_seconds=args.chunk_seconds,
-        log=parse_log_targets(args.log),
-        checkpoint=args.checkpoint,
-        checkpoint_every_s=args.checkpoint_every_s,
-        checkpoint_every=args.checkpoint_every,
-        keep_checkpoints=args.keep_checkpoints,
-        max_consecutive_rejections=args.max_rejections,
-    )
-    options.validate()
+    given = {
+        field: getattr(args, flag)
+        for flag, field in _OPTION_FLAGS.items()
+        if getattr(args, flag) is not None
+    }
+    if "log" in given:
+        given["log"] = parse_log_targets(given["log"])
+    if not args.checkpoint:
+        given["checkpoint"] = False
+    RunOptions(**given).validate()  # bad options: one line, before anything is read or made
     if args.resume is not None:
-        _resume(args, options)
+        _resume(args, given)
     else:
-        _new_run(args, options)
+        _new_run(args, RunOptions(**given))
 
 
 def _tdpo_overrides(args: Any) -> dict[str, Any]:
@@ -269,7 +290,7 @@ def _new_run(args: Any, options: Any) -> None:
     )
 
 
-def _resume(args: Any, options: Any) -> None:
+def _resume(args: Any, options: dict[str, Any]) -> None:
     from tdpo_jax.run import resume_training
     from tdpo_jax.rundir import read_run_config
 

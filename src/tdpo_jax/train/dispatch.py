@@ -170,7 +170,8 @@ class ChunkSizer:
         if seconds_per_iteration is None:
             return 1
         if self.target is None:  # chosen once, from the first chunk's rate: one more compile
-            fit = min(self.max_size, max(1.0, self.target_s / seconds_per_iteration))
+            fit = min(self.max_size, self.align or self.max_size)
+            fit = min(fit, max(1.0, self.target_s / seconds_per_iteration))
             self.target = 1 << (int(fit).bit_length() - 1)  # the power of two at or below
         if self.target <= limit:
             return self.target

@@ -1,0 +1,209 @@
+"""Runs that survive: kill -9 / SIGTERM / SIGINT and --resume end bit-identical to an
+uninterrupted run; Ctrl-C is honoured within seconds during a long chunk; chunking changes no bit.
+
+The subprocess runs share a persistent JAX compilation cache (set through the environment of the
+child processes only), so each process compiles its chunk once for the whole module.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import chex
+import jax
+import numpy as np
+import pytest
+from smooth_env import SmoothOscillator
+
+from tdpo_jax.config import for_env
+from tdpo_jax.iteration import steps_per_iteration
+from tdpo_jax.policy import load_policy
+from tdpo_jax.rundir import read_rows, truncate_metrics
+from tdpo_jax.train import ChunkSizer, fit
+
+TINY = ["--env", "pendulum", "--horizon", "30", "--num-pairs", "8", "--line-search-states", "4",
+        "--log", "none"]  # fmt: skip
+TIMING_KEYS = ("wall_time_s", "elapsed_s")
+
+
+@pytest.fixture(scope="module")
+def child_env(tmp_path_factory):
+    cache = tmp_path_factory.mktemp("jax_cache")
+    return {
+        **os.environ,
+        "JAX_COMPILATION_CACHE_DIR": str(cache),
+        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+        "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0",
+    }
+
+
+class Child:
+    """`python -m tdpo_jax.train ARGS` in a subprocess; its output lines collected as they come."""
+
+    def __init__(self, args, cwd, env):
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "tdpo_jax.train", *args],
+            cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        )  # fmt: skip
+        self.lines = []
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.lines.append(line)
+
+    def iteration(self):
+        """The last iteration this process printed a progress line for (0: none yet)."""
+        done = [int(line.split()[1]) for line in self.lines if line.startswith("it ")]
+        return max(done, default=0)
+
+    def finish(self, timeout=300):
+        self.proc.wait(timeout=timeout)
+        self.reader.join(timeout=10)
+        return self.proc.returncode, "".join(self.lines)
+
+
+def wait_for(condition, timeout=240, poll=0.002):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(poll)
+    return False
+
+
+def row_count(run_dir):
+    path = Path(run_dir) / "metrics.jsonl"
+    return len(path.read_text().splitlines()) if path.exists() else 0
+
+
+def writing_checkpoint(run_dir):
+    return any("tmp" in p.name for p in (Path(run_dir) / "checkpoint").glob("*"))
+
+
+def untimed(rows):
+    return [{k: v for k, v in row.items() if k not in TIMING_KEYS} for row in rows]
+
+
+def test_kill9_sigterm_and_resume_end_bit_identical(tmp_path, child_env):
+    args = [*TINY, "--iterations", "24", "--checkpoint-every", "1"]
+    assert Child([*args, "--run-dir", "ref"], tmp_path, child_env).finish()[0] == 0
+
+    run = tmp_path / "run"
+    child = Child([*args, "--run-dir", "run"], tmp_path, child_env)
+    assert wait_for(lambda: child.iteration() >= 4)
+    child.proc.kill()  # kill -9 between checkpoints: rows past the last checkpoint are on disk
+    child.finish()
+    child = Child(["--resume", "run"], tmp_path, child_env)
+    assert wait_for(lambda: child.iteration() >= 1 and writing_checkpoint(run))
+    child.proc.kill()  # kill -9 while orbax writes a checkpoint
+    killed_at = child.iteration()
+    child.finish()
+    child = Child(["--resume", "run"], tmp_path, child_env)
+    assert wait_for(lambda: child.iteration() >= min(killed_at + 3, 22))
+    child.proc.send_signal(signal.SIGTERM)  # graceful: saves the last completed state
+    code, out = child.finish()
+    assert code == 128 + signal.SIGTERM, out
+    assert "SIGTERM" in out and "--resume run" in out
+    assert (run / "policy_interrupted.npz").exists()
+    code, out = Child(["--resume", "run"], tmp_path, child_env).finish()
+    assert code == 0, out
+    assert "resuming" in out and "done: 24 iterations" in out
+
+    chex.assert_trees_all_equal(
+        load_policy(run / "policy.npz"), load_policy(tmp_path / "ref" / "policy.npz")
+    )
+    rows, ref_rows = read_rows(run / "metrics.jsonl"), read_rows(tmp_path / "ref/metrics.jsonl")
+    assert [r["iteration"] for r in rows] == list(range(1, 25))
+    assert untimed(rows) == untimed(ref_rows)
+    assert sorted(int(p.name) for p in (run / "checkpoint").iterdir()) == [22, 23, 24]
+
+
+def test_ctrl_c_during_a_long_chunk_is_honoured_within_seconds(tmp_path, child_env):
+    run = tmp_path / "run"
+    args = [*TINY, "--horizon", "100", "--iterations", "4000", "--chunk", "400"]
+    child = Child([*args, "--run-dir", "run"], tmp_path, child_env)
+    assert wait_for(lambda: child.iteration() >= 400)  # the first chunk is done, the next runs
+    time.sleep(0.5)
+    sent = time.monotonic()
+    child.proc.send_signal(signal.SIGINT)
+    code, out = child.finish(timeout=60)
+    waited = time.monotonic() - sent
+    assert code == 128 + signal.SIGINT, out
+    assert waited < 10, f"took {waited:.1f} s to stop"
+    assert row_count(run) == 400, "the chunk that was running must not have finished"
+    assert [p.name for p in (run / "checkpoint").iterdir()] == ["400"]
+    assert "SIGINT" in out and "--resume run" in out
+
+
+def test_resume_continues_to_a_larger_budget_in_env_steps(tmp_path, child_env):
+    first = [*TINY, "--iterations", "2", "--run-dir", "run"]
+    code, out = Child(first, tmp_path, child_env).finish()
+    assert code == 0, out
+    per_iteration = (2 * 8 + 9 * 4) * 30
+    budget = 3 * per_iteration + 1  # rounds up to 4 iterations
+    resume = ["--resume", "run", "--num-timesteps", str(budget)]
+    code, out = Child(resume, tmp_path, child_env).finish()
+    assert code == 0, out
+    rows = read_rows(tmp_path / "run" / "metrics.jsonl")
+    assert [r["iteration"] for r in rows] == [1, 2, 3, 4]
+    assert rows[-1]["env_steps"] == 4 * per_iteration
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert config["num_iterations"] == 4
+
+
+def test_chunking_changes_no_bit():
+    env = SmoothOscillator(horizon=10, fixed_init=False)
+    config, hparams = for_env(env, num_pairs=4, window=2, line_search_states=2)
+    runs = {}
+    for label, size in (("ones", 1), ("fours", 4), ("wall-time sized", None)):
+        state, rows = fit(env, config, hparams, jax.random.PRNGKey(3), 8, chunk_size=size,
+                          log=lambda _: None)  # fmt: skip
+        runs[label] = (state, untimed(rows))
+    for label in ("fours", "wall-time sized"):
+        chex.assert_trees_all_equal(runs[label][0], runs["ones"][0])
+        assert runs[label][1] == runs["ones"][1]
+
+
+def test_num_timesteps_rounds_up_to_whole_iterations():
+    env = SmoothOscillator(horizon=10, fixed_init=False)
+    config, hparams = for_env(env, num_pairs=4, window=2, line_search_states=2)
+    per_iteration = steps_per_iteration(config, env.action_size)
+    state, rows = fit(env, config, hparams, jax.random.PRNGKey(3), num_timesteps=2 * per_iteration
+                      + 1, chunk_size=1, log=lambda _: None)  # fmt: skip
+    assert len(rows) == 3 and rows[-1]["env_steps"] == 3 * per_iteration
+    with pytest.raises(ValueError, match="exactly one of num_iterations"):
+        fit(env, config, hparams, jax.random.PRNGKey(3), 2, num_timesteps=100)
+
+
+def test_chunk_sizer_by_wall_time_and_alignment():
+    sizer = ChunkSizer(None, target_s=1.0)
+    assert sizer.next(100, 0, None) == 1  # the first chunk: one iteration
+    assert sizer.next(99, 1, 0.07) == 8  # 1 s / 0.07 s = 14 → the power of two below
+    assert sizer.next(5, 95, 0.07, compiled={1, 8}) == 1  # the rest on compiled sizes
+    assert ChunkSizer(None, 1.0, align=5).next(99, 3, None) == 1
+    aligned = ChunkSizer(None, target_s=100.0, align=6)
+    aligned.next(100, 0, None)
+    assert aligned.next(99, 1, 0.01, compiled={1}) == 4  # up to 6, a power of two
+    assert aligned.next(95, 5, 0.01, compiled={1, 4}) == 1  # reaches 6 exactly
+    assert aligned.next(94, 6, 0.01, compiled={1, 4}) == 4
+    assert ChunkSizer(10).next(7, 3, 0.5) == 7  # fixed: the remainder
+
+
+def test_metrics_truncated_back_to_the_checkpoint(tmp_path):
+    path = tmp_path / "metrics.jsonl"
+    rows = [json.dumps({"iteration": i, "x": i * 0.5}) + "\n" for i in (1, 2, 3, 4)]
+    offset = len("".join(rows[:2]).encode())
+    path.write_text("".join(rows) + '{"iteration": 5, "x"')  # rows past it and half a line
+    truncate_metrics(path, offset, 2)
+    assert [r["iteration"] for r in read_rows(path)] == [1, 2]
+    path.write_text("".join(rows) + '{"iteration": 5, "x"')
+    truncate_metrics(path, None, 3)  # no offset saved: cut by iteration
+    assert path.read_text() == "".join(rows[:3])
+    assert np.isclose(read_rows(path)[-1]["x"], 1.5)
