@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
+import statistics
 from pathlib import Path
 
 import tyro
@@ -26,7 +28,9 @@ class SweepArgs:
     set: tuple[str, ...] = ()
     """Fixed TDPO settings for every lane as NAME=VALUE (e.g. --set num_pairs=64)."""
     json: Path | None = None
-    """Write the full result (every lane's payoff curve) to this JSON file."""
+    """Write the full result (every lane's payoff curve) to this JSON file (checked first)."""
+    progress_every: int = 10
+    """Print the lanes' payoff every this many iterations while the sweep runs (0: never)."""
     x64: bool = False
     """Compute in float64."""
 
@@ -50,15 +54,26 @@ def main(argv: list[str] | None = None) -> None:
     args = tyro.cli(SweepArgs, args=argv, prog="python -m tdpo_jax.sweep")
     enable_x64(args.x64)
     from tdpo_jax import envs
+    from tdpo_jax.rundir import check_output_file, write_atomic
     from tdpo_jax.sweep import format_table, run_sweep
 
     def sweep():
         grid = parse_grid(args.grid)
-        if args.seeds < 1 or args.iterations < 1:
-            raise ValueError(f"--seeds {args.seeds} and --iterations {args.iterations} must be ≥ 1")
+        if args.seeds < 1 or args.iterations < 1 or args.progress_every < 0:
+            raise ValueError(
+                f"--seeds {args.seeds} and --iterations {args.iterations} must be ≥ 1, "
+                f"--progress-every {args.progress_every} ≥ 0"
+            )
+        if args.json is not None:
+            check_output_file(args.json, "--json")
         env = envs.make(args.env)
         settings = parse_env_options(args.set, flag="--set")
-        return run_sweep(env, grid, list(range(args.seeds)), args.iterations, **settings)
+        lanes = args.seeds * math.prod(len(v) for v in grid.values())
+        progress = LaneProgress(lanes) if args.progress_every else None
+        return run_sweep(
+            env, grid, list(range(args.seeds)), args.iterations, progress_fn=progress,
+            progress_every=max(args.progress_every, 1), **settings,
+        )  # fmt: skip
 
     result = run_or_exit(sweep)
     print(format_table(result))
@@ -67,4 +82,24 @@ def main(argv: list[str] | None = None) -> None:
         f"{result['compile_and_run_s']:.1f} s (compile included) on {result['device']}"
     )
     if args.json is not None:
-        args.json.write_text(json.dumps(result))
+        write_atomic(args.json, json.dumps(result))
+
+
+class LaneProgress:
+    """Collects the per-lane host callbacks of one iteration; prints one line once all came."""
+
+    def __init__(self, lanes: int) -> None:
+        self.lanes = lanes
+        self.payoffs: dict[int, list[float]] = {}
+
+    def __call__(self, env_steps: int, metrics: dict[str, float]) -> None:
+        iteration = int(metrics["train/iteration"])
+        payoffs = self.payoffs.setdefault(iteration, [])
+        payoffs.append(metrics["train/normalized_payoff"])
+        if len(payoffs) == self.lanes:
+            del self.payoffs[iteration]
+            print(
+                f"it {iteration:6d} | {self.lanes} lanes | payoff best {max(payoffs):+.5g}, "
+                f"median {statistics.median(payoffs):+.5g}, worst {min(payoffs):+.5g}",
+                flush=True,
+            )

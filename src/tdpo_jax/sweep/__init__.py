@@ -20,6 +20,7 @@ import numpy as np
 from brax.envs.base import Env
 
 from tdpo_jax.config import HParams, for_env
+from tdpo_jax.progress import ProgressFn
 from tdpo_jax.train import make_train
 
 
@@ -50,6 +51,9 @@ def run_sweep(
     grid: dict[str, list[float]],
     seeds: list[int],
     iterations: int,
+    *,
+    progress_fn: ProgressFn | None = None,
+    progress_every: int = 10,
     **settings: Any,
 ) -> dict[str, Any]:
     """Trains every grid point × seed in one jitted vmap and summarises each lane.
@@ -59,13 +63,26 @@ def run_sweep(
       grid: HParams field → values to try (the Cartesian product is taken).
       seeds: PRNG seeds, each run at every grid point.
       iterations: TDPO iterations per lane.
+      progress_fn: if given, called by a host callback every `progress_every` iterations,
+        once per lane (`make_train`'s progress_fn); off by default.
       **settings: fixed TDPO settings (TDPOConfig or HParams fields) for all lanes.
+    Raises:
+      ValueError: a bad grid key or value (naming it), a bad setting, or a count < 1; before
+        anything is compiled.
     Returns:
       {"points": [{seed, setting..., initial/final/best payoff}], "compile_and_run_s", "lanes",
        "payoff_curves": [lanes, iterations] list}.
     """
+    if iterations < 1:
+        raise ValueError(f"iterations={iterations} must be ≥ 1")
     config, base = for_env(env, **settings)
     points = grid_points(grid, seeds)
+    for point in points:  # each grid value, named in the message if it is bad
+        values = {k: v for k, v in point.items() if k != "seed"}
+        try:
+            for_env(env, **settings, **values)
+        except ValueError as error:
+            raise ValueError(f"--grid {values}: {error}") from None
     dtype = jnp.zeros(()).dtype
     columns = {
         name: jnp.array([p.get(name, getattr(base, name)) for p in points], dtype)
@@ -74,14 +91,19 @@ def run_sweep(
     hparams = HParams(**columns)
     keys = jnp.stack([jax.random.PRNGKey(p["seed"]) for p in points])
     start = time.perf_counter()
-    _, metrics = jax.jit(jax.vmap(make_train(env, config, iterations)))(keys, hparams)
+    train = make_train(
+        env, config, iterations, progress_fn=progress_fn, progress_every=progress_every
+    )
+    _, metrics = jax.jit(jax.vmap(train))(keys, hparams)
     payoff = np.asarray(jax.device_get(metrics.normalized_payoff))  # [lanes, iterations]
+    rejected = np.asarray(jax.device_get(metrics.rejected)).sum(axis=1)  # [lanes]
     elapsed = time.perf_counter() - start
-    for point, curve in zip(points, payoff, strict=True):
+    for point, curve, n in zip(points, payoff, rejected, strict=True):
         point.update(
             initial_payoff=float(curve[0]),
             final_payoff=float(curve[-1]),
             best_payoff=float(curve.max()),
+            rejected_iterations=int(n),
         )
     return {
         "points": points,
@@ -96,13 +118,14 @@ def run_sweep(
 def format_table(result: dict[str, Any]) -> str:
     """A plain-text table of the sweep's lanes, best final payoff first."""
     points = sorted(result["points"], key=lambda p: -p["final_payoff"])
-    keys = [k for k in points[0] if k not in ("initial_payoff", "final_payoff", "best_payoff")]
-    header = " ".join(f"{k:>20}" for k in keys) + "   initial     final      best"
+    summary = ("initial_payoff", "final_payoff", "best_payoff", "rejected_iterations")
+    keys = [k for k in points[0] if k not in summary]
+    header = " ".join(f"{k:>20}" for k in keys) + "   initial     final      best  rejected"
     lines = [header]
     for p in points:
         cells = " ".join(f"{p[k]:>20.6g}" for k in keys)
         lines.append(
             f"{cells} {p['initial_payoff']:+9.4f} {p['final_payoff']:+9.4f} "
-            f"{p['best_payoff']:+9.4f}"
+            f"{p['best_payoff']:+9.4f} {p.get('rejected_iterations', 0):>9d}"
         )
     return "\n".join(lines)
