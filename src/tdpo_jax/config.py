@@ -171,7 +171,7 @@ def validate_hparams(hparams: HParams) -> None:
         for lane, v in enumerate(flat_values):
             if not (np.isfinite(v) and ok(v)):
                 where = f" (lane {lane})" if values.ndim else ""
-                raise ValueError(f"invalid {name}={v!r}{where}; valid: {valid}")
+                raise ValueError(f"invalid {name}={float(v)!r}{where}; valid: {valid}")
 
 
 def field_docs(cls: type) -> dict[str, str]:
@@ -191,7 +191,8 @@ def field_docs(cls: type) -> dict[str, str]:
 
 
 def parse_env_options(options: Iterable[str], flag: str = "--env-option") -> dict[str, Any]:
-    """KEY=VALUE strings → dict; values are Python literals where they parse, else strings.
+    """KEY=VALUE strings → dict; values are Python literals (or inf/nan) where they parse, else
+    strings.
 
     Raises:
       ValueError: an option is not KEY=VALUE (the message names `flag` and the option).
@@ -204,5 +205,8 @@ def parse_env_options(options: Iterable[str], flag: str = "--env-option") -> dic
         try:
             parsed[key] = ast.literal_eval(value)
         except (ValueError, SyntaxError):
-            parsed[key] = value
+            try:
+                parsed[key] = float(value)  # inf, nan: not literals, but numbers
+            except ValueError:
+                parsed[key] = value
     return parsed

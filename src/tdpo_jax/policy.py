@@ -133,9 +133,10 @@ def load_policy(path: str | Path, dtype: jnp.dtype | None = None) -> Params:
 
 def _read_npz(path: str | Path) -> dict[str, np.ndarray]:
     try:
-        with np.load(path, allow_pickle=False) as data:
-            if not hasattr(data, "files"):
-                raise ValueError("a single array (.npy), not an .npz archive")
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise ValueError("a single array (.npy), not an .npz archive")
+        with data:
             return {key: data[key] for key in data.files}
     except FileNotFoundError:
         raise FileNotFoundError(f"policy file {str(path)!r} does not exist") from None

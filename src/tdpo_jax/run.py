@@ -59,7 +59,7 @@ class RunOptions:
     checkpoint_every: int | None = None  # and/or every this many iterations
     keep_checkpoints: int = 3  # the last K are kept
     max_consecutive_rejections: int = 10  # stop after this many non-finite updates in a row
-    heartbeat_s: float = 60.0  # "still running" lines during a long chunk
+    heartbeat_s: float = 30.0  # "still running" lines during a long chunk or compile
 
     def validate(self) -> None:
         """Raises ValueError naming a bad option (before anything is created)."""

@@ -13,13 +13,15 @@ Library modules never import this package.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import sys
 from collections.abc import Callable
 from typing import Any, NoReturn
 
 from tdpo_jax.config import parse_env_options
 
-__all__ = ["enable_x64", "exit_with_error", "parse_env_options", "run_or_exit"]
+__all__ = ["enable_x64", "exit_with_error", "parse_args", "parse_env_options", "run_or_exit"]
 
 # What bad input (a value, a path, a full disk) raises below the CLI: one line, exit status 2.
 USER_ERRORS = (ValueError, OSError)
@@ -37,6 +39,33 @@ def run_or_exit(fn: Callable[[], Any]) -> Any:
         return fn()
     except USER_ERRORS as error:
         exit_with_error(str(error))
+
+
+def parse_args(cls: type, argv: list[str] | None, prog: str, description: str | None = None):
+    """`tyro.cli(cls)`, with a parsing error (a bad value, an unknown or missing flag) said in one
+    `error:` line instead of tyro's box, and exit status 2."""
+    import tyro
+
+    captured = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(captured):
+            return tyro.cli(cls, args=argv, prog=prog, description=description)
+    except SystemExit as stop:
+        if not stop.code:
+            raise
+        exit_with_error(f"{_one_line(captured.getvalue())} (`{prog} --help` lists the options)")
+
+
+def _one_line(box: str) -> str:
+    """The message of a tyro error box, its help excerpts left out, as one line."""
+    lines = [line.strip(" │╭╮╰╯─") for line in box.splitlines()]
+    kept = []
+    for line in lines[1:]:  # lines[0] is the box's title ("Value error", "Required options")
+        if line.startswith(("Argument helptext", "For full helptext")):
+            break
+        if line:
+            kept.append(line)
+    return " ".join(kept) or box.strip()
 
 
 def enable_x64(on: bool) -> None:

@@ -4,26 +4,25 @@ from __future__ import annotations
 
 import json
 
-import tyro
-
-from tdpo_jax.cli import enable_x64, run_or_exit
+from tdpo_jax.cli import enable_x64, parse_args, run_or_exit
 
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of `python -m tdpo_jax.bench`; prints tables, optionally writes JSON."""
     from tdpo_jax.bench import BenchSettings
 
-    args = tyro.cli(BenchSettings, args=argv, prog="python -m tdpo_jax.bench",
-                    description=BenchSettings.__doc__)  # fmt: skip
+    args = parse_args(BenchSettings, argv, "python -m tdpo_jax.bench", BenchSettings.__doc__)
     enable_x64(args.x64)
     from tdpo_jax.bench import format_tables, run_bench, validate_settings
+    from tdpo_jax.rundir import check_output_file, write_atomic
 
     run_or_exit(lambda: validate_settings(args))
+    if args.json is not None:
+        run_or_exit(lambda: check_output_file(args.json, "--json"))  # before anything is timed
 
     def save(result: dict) -> None:
         if args.json is not None:
-            args.json.parent.mkdir(parents=True, exist_ok=True)
-            args.json.write_text(json.dumps(result, indent=2))
+            write_atomic(args.json, json.dumps(result, indent=2))
 
     result = run_or_exit(lambda: run_bench(args, save=save))
     save(result)

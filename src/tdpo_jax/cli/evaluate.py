@@ -7,9 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-import tyro
-
-from tdpo_jax.cli import enable_x64, parse_env_options, run_or_exit
+from tdpo_jax.cli import enable_x64, parse_args, parse_env_options, run_or_exit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,10 +38,7 @@ class EvaluateArgs:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of `python -m tdpo_jax.evaluate`; exits 2 with one line on bad input."""
-    args = tyro.cli(
-        EvaluateArgs, args=argv, prog="python -m tdpo_jax.evaluate",
-        description=EvaluateArgs.__doc__,
-    )  # fmt: skip
+    args = parse_args(EvaluateArgs, argv, "python -m tdpo_jax.evaluate", EvaluateArgs.__doc__)
     enable_x64(args.x64)
     results = run_or_exit(lambda: _run(args))
     print(json.dumps(results, indent=2))
@@ -61,9 +56,13 @@ def _run(args: EvaluateArgs) -> dict[str, Any]:
         plot_episode,
     )
     from tdpo_jax.policy import load_policy
+    from tdpo_jax.rundir import check_output_file, write_atomic
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be ≥ 1, got {args.episodes}")
+    for flag, path in (("--json", args.json), ("--plot", args.plot)):
+        if path is not None:
+            check_output_file(path, flag)  # before any work
     if not args.policy.is_file():
         raise FileNotFoundError(f"policy file {str(args.policy)!r} does not exist")
     env = envs.make(args.env, **parse_env_options(args.env_option))
@@ -77,9 +76,7 @@ def _run(args: EvaluateArgs) -> dict[str, Any]:
     results.update(evaluate_policy(env, params, key, args.episodes, horizon, discount))
     results["dtype"] = str(dtype)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(results, indent=2) + "\n")
+        write_atomic(args.json, json.dumps(results, indent=2) + "\n")
     if args.plot:
-        args.plot.parent.mkdir(parents=True, exist_ok=True)
         plot_episode(env, params, jax.random.split(key, args.episodes)[0], horizon, args.plot)
     return results

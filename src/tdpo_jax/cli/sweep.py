@@ -8,9 +8,7 @@ import math
 import statistics
 from pathlib import Path
 
-import tyro
-
-from tdpo_jax.cli import enable_x64, parse_env_options, run_or_exit
+from tdpo_jax.cli import enable_x64, parse_args, parse_env_options, run_or_exit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,7 +49,7 @@ def parse_grid(items: tuple[str, ...]) -> dict[str, list[float]]:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of `python -m tdpo_jax.sweep`; exits 2 with one line on bad input."""
-    args = tyro.cli(SweepArgs, args=argv, prog="python -m tdpo_jax.sweep")
+    args = parse_args(SweepArgs, argv, "python -m tdpo_jax.sweep")
     enable_x64(args.x64)
     from tdpo_jax import envs
     from tdpo_jax.rundir import check_output_file, write_atomic

@@ -17,7 +17,7 @@ from typing import Annotated, Any
 
 import tyro
 
-from tdpo_jax.cli import enable_x64, exit_with_error, parse_env_options, run_or_exit
+from tdpo_jax.cli import enable_x64, exit_with_error, parse_args, parse_env_options, run_or_exit
 
 
 def _flag(help: str, hint: str | None = None, metavar: str | None = None) -> Any:
@@ -192,11 +192,11 @@ def main(argv: list[str] | None = None) -> None:
     env_name, env_defaults = (
         peek_env_defaults(argv) if "--help" in argv or "-h" in argv else (None, None)
     )
-    args = tyro.cli(
+    args = parse_args(
         train_args_class(env_defaults, env_name),
-        args=argv,
-        prog="python -m tdpo_jax.train",
-        description=" ".join(RunArgs.__doc__.split()),
+        argv,
+        "python -m tdpo_jax.train",
+        " ".join(RunArgs.__doc__.split()),
     )
     from tdpo_jax.signals import EXIT_STATUS
     from tdpo_jax.train import NonFiniteError, TrainingInterrupted
@@ -270,7 +270,9 @@ def _new_run(args: Any, options: Any) -> None:
     env_options = parse_env_options(args.env_option)
     env = envs.make(args.env, **env_options)
     config, hparams = for_env(env, **_tdpo_overrides(args))
-    iterations = args.iterations if args.num_timesteps is not None else (args.iterations or 100)
+    iterations = args.iterations
+    if iterations is None and args.num_timesteps is None:
+        iterations = 100
     device = jax.devices()[0]
     print(f"tdpo_jax: env {args.env} on {device.platform} ({device.device_kind})")
     print("config: " + json.dumps(dataclasses.asdict(config)))
