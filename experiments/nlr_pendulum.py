@@ -25,7 +25,7 @@ from tdpo_jax.config import for_env
 from tdpo_jax.envs.pendulum_nlr import NLRPendulum, nlr_reward_terms
 from tdpo_jax.iteration import normalizer
 from tdpo_jax.rollout import record_trajectory
-from tdpo_jax.run import run_training
+from tdpo_jax.run import RunOptions, run_training
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -45,6 +45,8 @@ class Args:
     """Initial states the final policy is scored on (keys 0..episodes−1 of a fixed stream)."""
     run_dir: Path = Path("runs/nlr_pendulum")
     """Where the run directory and the evaluation files go."""
+    overwrite: bool = False
+    """Replace a previous run (and its evaluation files) in run_dir."""
 
 
 def evaluate(env: NLRPendulum, params, episodes: int) -> dict:
@@ -110,9 +112,13 @@ def main(args: Args) -> dict:
     if not isinstance(env, NLRPendulum):
         raise SystemExit(f"error: --env must be a pendulum_nlr name, got {args.env!r}")
     config, hparams = for_env(env)
+    if args.overwrite:  # the evaluation files are this script's, not the run's
+        for name in ("nlr_eval.png", "nlr_eval.json"):
+            (args.run_dir / name).unlink(missing_ok=True)
+    options = RunOptions(chunk_size=25, checkpoint=False, log=())
     state, summary = run_training(
-        env, config, hparams, seed=args.seed, num_iterations=args.iterations, chunk_size=25,
-        run_dir=args.run_dir, env_name=args.env, save_checkpoint=False,
+        env, config, hparams, seed=args.seed, num_iterations=args.iterations,
+        run_dir=args.run_dir, env_name=args.env, options=options, overwrite=args.overwrite,
     )  # fmt: skip
     result = {"env": args.env, "training": summary, **evaluate(env, state.params, args.episodes)}
     result["device"] = jax.devices()[0].device_kind

@@ -290,6 +290,8 @@ def _fit_with_signals(run_dir, env, config, hparams, record, state, n, options, 
 def _save_interrupted(run_dir: Path, exc: BaseException) -> None:
     reached = getattr(exc, "train_state", None)
     if reached is None or int(reached.iteration) == 0:
+        if isinstance(exc, TrainingInterrupted):
+            print("stopped before the first iteration completed: nothing to save")
         return
     try:
         check_finite(reached.params)

@@ -39,7 +39,7 @@ class StopOnSignals:
                 raise KeyboardInterrupt
             sys.exit(EXIT_STATUS[name])
         self.requested = name
-        print(f"{name}: saving the last completed state, then stopping", file=sys.stderr)
+        print(f"{name}: stopping; the last completed iteration is kept", file=sys.stderr)
 
     def __enter__(self) -> StopOnSignals:
         if threading.current_thread() is threading.main_thread():

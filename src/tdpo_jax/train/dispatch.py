@@ -51,7 +51,7 @@ class ChunkRunner:
         config: TDPOConfig,
         should_stop: Callable[[], Any] | None = None,
         log: Callable[[str], None] = print,
-        heartbeat_s: float = 60.0,
+        heartbeat_s: float = 30.0,
     ) -> None:
         self.env, self.config = env, config
         self.should_stop = should_stop or (lambda: None)

@@ -29,7 +29,7 @@ def fit(
     hparams: HParams,
     key: jax.Array,
     num_iterations: int | None = None,
-    chunk_size: int | None = 10,
+    chunk_size: int | None = None,
     metrics_path: str | Path | None = None,
     log: Callable[[str], None] = print,
     state: TrainState | None = None,
@@ -40,7 +40,7 @@ def fit(
     should_stop: Callable[[], Any] | None = None,
     chunk_seconds: float = 20.0,
     max_consecutive_rejections: int = 10,
-    heartbeat_s: float = 60.0,
+    heartbeat_s: float = 30.0,
 ) -> tuple[TrainState, list[dict[str, Any]]]:
     """Trains in jitted chunks; between chunks reports every iteration, saves, checks.
 
