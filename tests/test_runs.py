@@ -207,3 +207,59 @@ def test_metrics_truncated_back_to_the_checkpoint(tmp_path):
     truncate_metrics(path, None, 3)  # no offset saved: cut by iteration
     assert path.read_text() == "".join(rows[:3])
     assert np.isclose(read_rows(path)[-1]["x"], 1.5)
+
+
+def test_overwrite_replaces_only_a_runs_own_files(tmp_path):
+    from tdpo_jax.rundir import prepare_new_run_dir
+
+    run = tmp_path / "run"
+    (run / "checkpoint" / "3").mkdir(parents=True)
+    for name in ("config.json", "metrics.jsonl", "policy.npz", "summary.json"):
+        (run / name).write_text("old")
+    with pytest.raises(FileExistsError, match="--resume"):
+        prepare_new_run_dir(run)
+    assert (run / "policy.npz").read_text() == "old"  # refused: nothing touched
+    prepare_new_run_dir(run, overwrite=True)
+    assert list(run.iterdir()) == []
+
+
+def test_a_wait_serves_stop_requests_and_heartbeats():
+    from tdpo_jax.train import ChunkRunner, TrainingInterrupted
+
+    lines, start = [], time.monotonic()
+    runner = ChunkRunner(None, None, should_stop=lambda: None, log=lines.append, heartbeat_s=0.1)
+    runner._wait(lambda: time.monotonic() - start > 0.35, "iteration 1")
+    assert len(lines) >= 2 and all("iteration 1: running for" in line for line in lines)
+    asked = time.monotonic() + 0.2
+    runner = ChunkRunner(None, None, should_stop=lambda: time.monotonic() > asked and "SIGINT")
+    with pytest.raises(TrainingInterrupted, match="SIGINT"):
+        runner._wait(lambda: False, "iteration 2")
+    assert time.monotonic() - asked < 0.5  # served within a poll or two
+
+
+def test_a_damaged_checkpoint_falls_back_to_the_one_before(tmp_path):
+    from tdpo_jax.checkpoint import RunCheckpoints
+    from tdpo_jax.iteration import init_train_state
+    from tdpo_jax.resume import latest_checkpoint
+
+    env = SmoothOscillator(horizon=10)
+    config, hparams = for_env(env, num_pairs=4, window=2, line_search_states=2)
+    state = init_train_state(env, config, jax.random.PRNGKey(0), hparams)
+    checkpoints = RunCheckpoints(tmp_path / "checkpoint", {"seed": 0}, keep=3)
+    for i in (1, 2):
+        checkpoints.save(state._replace(iteration=state.iteration + i), {"iteration": i})
+    checkpoints.close()
+    for path in (tmp_path / "checkpoint" / "2").rglob("*"):
+        if path.is_file() and path.parent.name == "d":
+            path.write_bytes(path.read_bytes()[:10])  # truncate the array data of step 2
+    logs = []
+    checkpoints = RunCheckpoints(tmp_path / "checkpoint")
+    restored, record = latest_checkpoint(checkpoints, env, config, hparams, 0, logs.append)
+    assert int(restored.iteration) == 1 and record["iteration"] == 1
+    assert logs and logs[0].startswith("skipping checkpoint 2: checkpoint")
+    for path in (tmp_path / "checkpoint" / "1").rglob("*"):
+        if path.is_file() and path.parent.name == "d":
+            path.write_bytes(b"")
+    with pytest.raises(ValueError, match=r"none of the checkpoints \[1, 2\]"):
+        latest_checkpoint(checkpoints, env, config, hparams, 0, logs.append)
+    checkpoints.close()

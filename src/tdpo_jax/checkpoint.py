@@ -12,8 +12,10 @@ checkpoint (`--no-checkpoint`) never needs.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -109,21 +111,27 @@ class RunCheckpoints:
         if step in self.manager.all_steps():
             return  # already saved (the final state right after a periodic save)
         record = {**self.record, **progress}
-        self.manager.save(
-            step,
-            args=ocp.args.Composite(
-                state=ocp.args.StandardSave(jax.device_get(state)),
-                record=ocp.args.JsonSave(record),
-            ),
-            force=True,
-        )
+        with _as_os_error(f"saving checkpoint {step} to {self.directory}"):
+            self.manager.save(
+                step,
+                args=ocp.args.Composite(
+                    state=ocp.args.StandardSave(jax.device_get(state)),
+                    record=ocp.args.JsonSave(record),
+                ),
+                force=True,
+            )
         self.last_save = time.monotonic()
         if wait:
             self.wait()
 
     def wait(self) -> None:
-        """Blocks until every started save is on disk."""
-        self.manager.wait_until_finished()
+        """Blocks until every started save is on disk.
+
+        Raises:
+          OSError: a save failed (a full disk, a directory that went away).
+        """
+        with _as_os_error(f"writing a checkpoint in {self.directory}"):
+            self.manager.wait_until_finished()
 
     def steps(self) -> list[int]:
         """Iterations of the complete checkpoints on disk, oldest first."""
@@ -155,8 +163,23 @@ class RunCheckpoints:
 
     def close(self) -> None:
         """Waits for pending saves and releases orbax's resources."""
-        self.manager.wait_until_finished()
-        self.manager.close()
+        try:
+            self.wait()
+        finally:
+            self.manager.close()
+
+
+@contextlib.contextmanager
+def _as_os_error(what: str) -> Iterator[None]:
+    """orbax and tensorstore raise many exception types (and long messages) for an I/O failure;
+    they become one OSError whose message is one line."""
+    try:
+        yield
+    except OSError:
+        raise
+    except Exception as error:
+        first_line = (str(error).strip().splitlines() or [type(error).__name__])[0]
+        raise OSError(f"{what} failed: {first_line[:200]}") from error
 
 
 def _quiet_orbax() -> None:

@@ -47,7 +47,11 @@ def latest_checkpoint(
     log: Callable[[str], None] = print,
 ) -> tuple[TrainState | None, dict[str, Any]]:
     """(state, record) of the newest checkpoint that reads back whole and finite, trying older
-    ones if it does not; (None, {}) if there is none (the run restarts from its seed)."""
+    ones if it does not; (None, {}) if there is none (the run restarts from its seed).
+
+    Raises:
+      ValueError: there are checkpoints but none can be read.
+    """
     if checkpoints is None or not checkpoints.steps():
         log("no checkpoint to resume from: the run starts again from iteration 0")
         return None, {}
@@ -60,5 +64,8 @@ def latest_checkpoint(
             log(f"skipping checkpoint {step}: {error}")
             continue
         return state, record
-    log("no readable checkpoint: the run starts again from iteration 0")
-    return None, {}
+    raise ValueError(
+        f"none of the checkpoints {checkpoints.steps()} in {checkpoints.directory} can be read, "
+        "so the run cannot be resumed (its metrics stay as they are); start it again with "
+        "--overwrite"
+    )
