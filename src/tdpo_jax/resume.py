@@ -52,6 +52,13 @@ def latest_checkpoint(
     Raises:
       ValueError: there are checkpoints but none can be read.
     """
+    if checkpoints is not None and not checkpoints.steps():
+        others = [p.name for p in checkpoints.directory.iterdir() if "tmp" not in p.name]
+        if others:  # e.g. a single final state saved by an older tdpo_jax
+            raise ValueError(
+                f"{checkpoints.directory} holds {sorted(others)[:4]} but no checkpoint steps: "
+                "the run cannot be resumed; start it again with --overwrite"
+            )
     if checkpoints is None or not checkpoints.steps():
         log("no checkpoint to resume from: the run starts again from iteration 0")
         return None, {}

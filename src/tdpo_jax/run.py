@@ -193,9 +193,10 @@ def resume_training(
             "--allow-config-change to continue with the new ones"
         )
     record = {**record, **_apply_changes(record, changes or {})}
+    record.setdefault("run_id", secrets.token_hex(8))  # a run from before run ids
     env = envs.make(record["env"], **record["env_options"])
     config, hparams = for_env(env, **record["config"], **record["hparams"])
-    saved_target = record["num_iterations"]
+    saved_target = record.get("num_iterations")
     target = _target_iterations(env, config, num_iterations, num_timesteps, saved_target)
     record["num_iterations"] = target
     checkpoint_dir = run_dir / "checkpoint"
@@ -236,7 +237,9 @@ def _target_iterations(env, config, iterations, timesteps, default) -> int:
         per_iteration = steps_per_iteration(config, env.action_size)
         return -(-timesteps // per_iteration)
     target = iterations if iterations is not None else default
-    if target is None or target < 1:
+    if target is None:
+        raise ValueError("no budget: pass --iterations N or --num-timesteps N")
+    if target < 1:
         raise ValueError(f"--iterations {target} must be ≥ 1")
     return target
 
