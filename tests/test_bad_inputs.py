@@ -44,6 +44,16 @@ CASES = [
         ["--env", "pendulum", "--init-exploration-std", "0"],
         "invalid init_exploration_std=0.0; valid: a finite number > 0",
     ),
+    (
+        "train",
+        ["--env", "pendulum", "--init-exploration-std", "-1"],
+        "invalid init_exploration_std=-1.0",
+    ),
+    (
+        "train",
+        ["--env", "pendulum", "--init-exploration-std", "nan"],
+        "invalid init_exploration_std=nan",
+    ),
     ("train", ["--env", "pendulum", "--explorer-lr", "inf"], "invalid explorer_lr=inf"),
     ("train", ["--env", "pendulum", "--explorer-lr", "nan"], "invalid explorer_lr=nan"),
     ("train", ["--env", "pendulum", "--trust-region-radius", "-5"], "invalid trust_region_radius"),
@@ -97,6 +107,11 @@ CASES = [
     ),
     ("sweep", ["--env", "pendulum", "--grid", "cg_damping=-1"], "invalid cg_damping=-1.0"),
     ("sweep", ["--env", "pendulum", "--grid", "cg_damping=nan"], "invalid cg_damping=nan"),
+    (
+        "sweep",
+        ["--env", "pendulum", "--grid", "init_exploration_std=0.1,-1"],
+        "invalid init_exploration_std=-1.0",
+    ),
     ("sweep", ["--env", "pendulum", "--grid", "horizon=10"], "cannot sweep ['horizon']"),
     ("sweep", ["--env", "pendulum", "--grid", "cg_damping=a,b"], "every value must be a number"),
     ("sweep", ["--env", "pendulum", "--grid", "cg_damping"], "is not NAME=V1,V2"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import typing
 from collections.abc import Callable
 from typing import Any
@@ -33,9 +34,13 @@ def config_changes(record: dict[str, Any], given: dict[str, Any]) -> list[str]:
         if name in _HINTS:
             value = check_value(name, value, _HINTS[name])
             before = check_value(name, before, _HINTS[name]) if before is not None else None
-        if value != before:
+        if _as_json(value) != _as_json(before):  # config.json holds tuples as lists
             changes.append(f"{name}: the run has {before!r}, this command gives {value!r}")
     return changes
+
+
+def _as_json(value: Any) -> Any:
+    return json.loads(json.dumps(value))
 
 
 def latest_checkpoint(

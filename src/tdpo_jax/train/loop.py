@@ -152,6 +152,7 @@ def _save_on_the_way_out(exc, state, rows, jsonl, checkpoints, log) -> None:
     exc.rows = rows
     try:
         if jsonl is not None:
+            jsonl.pending = []  # rows of a chunk whose state was not reached stay unwritten
             jsonl.close()
         if checkpoints is not None and isinstance(exc, KeyboardInterrupt) and rows:
             checkpoints.save(state, _progress_record(state, rows, jsonl), wait=True)
