@@ -58,10 +58,8 @@ class Child:
         for line in self.proc.stdout:
             self.lines.append(line)
 
-    def iteration(self):
-        """The last iteration this process printed a progress line for (0: none yet)."""
-        done = [int(line.split()[1]) for line in self.lines if line.startswith("it ")]
-        return max(done, default=0)
+    def said(self, text):
+        return any(text in line for line in self.lines)
 
     def finish(self, timeout=300):
         self.proc.wait(timeout=timeout)
@@ -97,16 +95,17 @@ def test_kill9_sigterm_and_resume_end_bit_identical(tmp_path, child_env):
 
     run = tmp_path / "run"
     child = Child([*args, "--run-dir", "run"], tmp_path, child_env)
-    assert wait_for(lambda: child.iteration() >= 4)
+    assert wait_for(lambda: row_count(run) >= 4)
     child.proc.kill()  # kill -9 between checkpoints: rows past the last checkpoint are on disk
     child.finish()
+    # A resumed process cuts metrics.jsonl back to its checkpoint before it says "resuming".
     child = Child(["--resume", "run"], tmp_path, child_env)
-    assert wait_for(lambda: child.iteration() >= 1 and writing_checkpoint(run))
+    assert wait_for(lambda: child.said("resuming") and writing_checkpoint(run))
     child.proc.kill()  # kill -9 while orbax writes a checkpoint
-    killed_at = child.iteration()
+    killed_at = row_count(run)
     child.finish()
     child = Child(["--resume", "run"], tmp_path, child_env)
-    assert wait_for(lambda: child.iteration() >= min(killed_at + 3, 22))
+    assert wait_for(lambda: child.said("resuming") and row_count(run) >= min(killed_at + 3, 22))
     child.proc.send_signal(signal.SIGTERM)  # graceful: saves the last completed state
     code, out = child.finish()
     assert code == 128 + signal.SIGTERM, out
@@ -129,7 +128,7 @@ def test_ctrl_c_during_a_long_chunk_is_honoured_within_seconds(tmp_path, child_e
     run = tmp_path / "run"
     args = [*TINY, "--horizon", "100", "--iterations", "4000", "--chunk", "400"]
     child = Child([*args, "--run-dir", "run"], tmp_path, child_env)
-    assert wait_for(lambda: child.iteration() >= 400)  # the first chunk is done, the next runs
+    assert wait_for(lambda: row_count(run) >= 400)  # the first chunk is done, the next runs
     time.sleep(0.5)
     sent = time.monotonic()
     child.proc.send_signal(signal.SIGINT)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -114,14 +115,21 @@ def fan_out(sinks: Sequence[ProgressFn]) -> ProgressFn:
 
 
 class PrintProgress:
-    """One line per chunk (its last iteration) through `log` (default print)."""
+    """One line per chunk (its last iteration) through `log` (default print), at most one per
+    `min_interval_s` seconds (the first always): short chunks at the end of a run would
+    otherwise print a line each."""
 
-    def __init__(self, log: Callable[[str], None] = print) -> None:
-        self.log = log
+    def __init__(self, log: Callable[[str], None] = print, min_interval_s: float = 0.0) -> None:
+        self.log, self.min_interval_s = log, min_interval_s
+        self.last: float | None = None
 
     def __call__(self, env_steps: int, metrics: dict[str, float]) -> None:
-        if metrics.get("time/chunk_end", 1.0):
+        if not metrics.get("time/chunk_end", 1.0):
+            return
+        now = time.monotonic()
+        if self.last is None or now - self.last >= self.min_interval_s:
             self.log(progress_line(env_steps, metrics))
+            self.last = now
 
     def close(self) -> None:
         pass

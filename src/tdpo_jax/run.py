@@ -60,6 +60,7 @@ class RunOptions:
     keep_checkpoints: int = 3  # the last K are kept
     max_consecutive_rejections: int = 10  # stop after this many non-finite updates in a row
     heartbeat_s: float = 30.0  # "still running" lines during a long chunk or compile
+    print_every_s: float = 5.0  # at most one progress line per this many seconds
 
     def validate(self) -> None:
         """Raises ValueError naming a bad option (before anything is created)."""
@@ -279,7 +280,8 @@ def _fit_with_signals(run_dir, env, config, hparams, record, state, n, options, 
             state, _ = fit(
                 env, config, hparams, jax.random.PRNGKey(record["seed"]), n, options.chunk_size,
                 run_dir / "metrics.jsonl", print, state,
-                progress_fn=fan_out([PrintProgress(), *sinks]), checkpoints=ckpts,
+                progress_fn=fan_out([PrintProgress(min_interval_s=options.print_every_s), *sinks]),
+                checkpoints=ckpts,
                 should_stop=stop.reason, chunk_seconds=options.chunk_seconds,
                 max_consecutive_rejections=options.max_consecutive_rejections,
                 heartbeat_s=options.heartbeat_s,
