@@ -236,6 +236,7 @@ def test_a_wait_serves_stop_requests_and_heartbeats():
     assert time.monotonic() - asked < 0.5  # served within a poll or two
 
 
+@pytest.mark.filterwarnings("error::pytest.PytestUnraisableExceptionWarning")  # no flood
 def test_a_damaged_checkpoint_falls_back_to_the_one_before(tmp_path):
     from tdpo_jax.checkpoint import RunCheckpoints
     from tdpo_jax.iteration import init_train_state

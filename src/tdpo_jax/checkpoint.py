@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -154,6 +155,7 @@ class RunCheckpoints:
                 ),
             )
         except Exception as error:  # orbax/tensorstore raise many types for a damaged file
+            _silence_closed_loop_callbacks()
             first_line = (str(error).strip().splitlines() or [type(error).__name__])[0]
             raise ValueError(
                 f"checkpoint {self.directory / str(step)} cannot be read: {first_line[:200]}"
@@ -180,6 +182,25 @@ def _as_os_error(what: str) -> Iterator[None]:
     except Exception as error:
         first_line = (str(error).strip().splitlines() or [type(error).__name__])[0]
         raise OSError(f"{what} failed: {first_line[:200]}") from error
+
+
+def _silence_closed_loop_callbacks() -> None:
+    """After a failed restore, tensorstore reads still in flight finish later and post their
+    results to the asyncio loop that orbax has already closed; each then reports "RuntimeError:
+    Event loop is closed" through `sys.unraisablehook` (a traceback each, dozens of them, even at
+    exit). Those, and only those, are dropped: the restore's own error is what the user sees."""
+    previous = sys.unraisablehook
+    if getattr(previous, "_tdpo_jax_filter", False):
+        return
+
+    def hook(unraisable: Any) -> None:
+        value = unraisable.exc_value
+        if isinstance(value, RuntimeError) and str(value) == "Event loop is closed":
+            return
+        previous(unraisable)
+
+    hook._tdpo_jax_filter = True  # type: ignore[attr-defined]
+    sys.unraisablehook = hook
 
 
 def _quiet_orbax() -> None:
