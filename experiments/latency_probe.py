@@ -39,7 +39,7 @@ def probe(env_name: str, label: str, options: dict, lanes: int, steps: int, sett
     """Per-step latency of `physics` and `env` scans for one physics setting and lane count."""
     env = envs.make(env_name, **options)
     config, hparams = for_env(env)
-    params = init_train_state(config, env, jax.random.PRNGKey(0), hparams).params
+    params = init_train_state(env, config, jax.random.PRNGKey(0), hparams).params
 
     def env_scan(states, length):
         def step(state, _):

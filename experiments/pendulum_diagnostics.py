@@ -181,7 +181,7 @@ def trained_policy(env_name: str, iterations: int, seed: int, settings: dict[str
     env = envs.make(env_name)
     config, hparams = for_env(env, **settings)
     hparams = HParams(*(jnp.asarray(h) for h in hparams))
-    state, _ = jax.jit(make_train(config, env, iterations))(jax.random.PRNGKey(seed), hparams)
+    state, _ = jax.jit(make_train(env, config, iterations))(jax.random.PRNGKey(seed), hparams)
     return state.params
 
 
@@ -203,7 +203,7 @@ def main() -> None:
     args = parser.parse_args()
     env = envs.make(args.env)
     config, hparams = for_env(env)
-    initial = init_train_state(config, env, jax.random.PRNGKey(args.seed), hparams).params
+    initial = init_train_state(env, config, jax.random.PRNGKey(args.seed), hparams).params
     rows = measure(args.env, initial, "initial", args.seed, args.discounts)
     policies = [("old_defaults", OLD_DEFAULTS), ("new_defaults", NEW_DEFAULTS)]
     if args.trained_discounts is not None:

@@ -90,9 +90,9 @@ def train_lanes(
     keys = jnp.stack([jax.random.PRNGKey(p["seed"]) for p in points])
     horizon, discount = env_metric(env)
     evaluate = make_evaluator(env, horizon, discount)
-    state = jax.vmap(lambda k, h: init_train_state(config, env, k, h))(keys, hparams)
+    state = jax.vmap(lambda k, h: init_train_state(env, config, k, h))(keys, hparams)
     eval_curve = [np.asarray(evaluate(state.params))]
-    chunk = jax.jit(jax.vmap(make_chunk(config, env, eval_every)))
+    chunk = jax.jit(jax.vmap(make_chunk(env, config, eval_every)))
     chunks, train_s, done = [], 0.0, 0
     while done < iterations:
         start = time.perf_counter()

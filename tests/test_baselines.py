@@ -95,7 +95,7 @@ def test_transform_env_acts_as_squashed_policy():
 
 
 def test_saved_policy_scores_the_same_in_evaluate(tmp_path):
-    from tdpo_jax.evaluate import main as evaluate_main
+    from tdpo_jax.cli.evaluate import main as evaluate_main
 
     env = envs.make("pendulum")
     spec = ScoringSpec(horizon=200, discount=0.99, episodes=8, seed=5)

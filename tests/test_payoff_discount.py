@@ -21,11 +21,11 @@ SMALL = dict(num_pairs=8, window=2, line_search=False, cg_max_iterations=2,
 def first_metrics(env, discounts, **settings):
     """Metrics of the first iteration for each training γ in `discounts` (one compile)."""
     config, hparams = for_env(env, **settings)
-    iteration = jax.jit(make_iteration(config, env))
+    iteration = jax.jit(make_iteration(env, config))
     metrics = []
     for discount in discounts:
         lane = jax.tree.map(jnp.asarray, hparams._replace(discount=discount))
-        state = init_train_state(config, env, jax.random.PRNGKey(0), lane)
+        state = init_train_state(env, config, jax.random.PRNGKey(0), lane)
         metrics.append(iteration(state, lane)[1])
     return metrics
 

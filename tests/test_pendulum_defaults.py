@@ -29,7 +29,7 @@ def final_payoffs(env, **settings) -> np.ndarray:
     config, hparams = for_env(env, **settings)
     lanes = HParams(*(jnp.full((len(SEEDS),), h) for h in hparams))
     keys = jnp.stack([jax.random.PRNGKey(s) for s in SEEDS])
-    state, _ = jax.jit(jax.vmap(make_train(config, env, ITERATIONS)))(keys, lanes)
+    state, _ = jax.jit(jax.vmap(make_train(env, config, ITERATIONS)))(keys, lanes)
     horizon, discount = env_metric(env)
     payoffs = []
     for lane in range(len(SEEDS)):

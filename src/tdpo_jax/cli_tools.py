@@ -14,7 +14,7 @@ from typing import Annotated, Literal
 
 import tyro
 
-from tdpo_jax.cli import parse_env_options
+from tdpo_jax.config import parse_env_options
 
 
 @dataclasses.dataclass(frozen=True)

@@ -67,7 +67,7 @@ class CompareArgs:
 
 def parse_method_options(options: tuple[str, ...], methods: list[str]) -> dict[str, dict]:
     """{method: {key: value}} from METHOD.KEY=VALUE strings (values parsed as Python literals)."""
-    from tdpo_jax.cli import parse_env_options
+    from tdpo_jax.config import parse_env_options
 
     known = method_table.METHODS
     parsed: dict[str, dict[str, Any]] = {m: {} for m in known}
@@ -84,7 +84,7 @@ def parse_method_options(options: tuple[str, ...], methods: list[str]) -> dict[s
 def make_env(name: str, env_options: tuple[str, ...]) -> Any:
     """Our registered env, or `brax:NAME` for one of Brax's own control tasks."""
     from tdpo_jax import envs
-    from tdpo_jax.cli import parse_env_options
+    from tdpo_jax.config import parse_env_options
 
     overrides = parse_env_options(env_options)
     if name.startswith("brax:"):

@@ -250,7 +250,7 @@ def main(argv: list[str] | None = None) -> None:
 
 def _run(args: RenderArgs) -> dict[str, Any]:
     from tdpo_jax import envs
-    from tdpo_jax.cli import parse_env_options
+    from tdpo_jax.config import parse_env_options
 
     if args.out is None and args.strip is None:
         raise ValueError("nothing to write: pass --out VIDEO and/or --strip IMAGE")

@@ -1,4 +1,4 @@
-"""Evaluate a saved policy on a registered env: `python -m tdpo_jax.evaluate --env leg --policy F`.
+"""Evaluating a saved policy on an env (`python -m tdpo_jax.evaluate --env leg --policy F`).
 
 The score is the reference's headline metric, the normalised discounted payoff
 (1−γ)/(1−γ^T) · mean_i Σ_{t<T} γ^t r_t (REFERENCE_TDPO.md §8), over a fixed, seed-determined set
@@ -8,20 +8,15 @@ vmapped `rollout`. Optionally writes the numbers as JSON and plots one episode (
 
 from __future__ import annotations
 
-import dataclasses
 import functools
-import json
-import sys
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
-import tyro
 from brax.envs.base import Env
 
-from tdpo_jax.policy import Params, check_policy_fits, load_policy
+from tdpo_jax.policy import Params, check_finite, load_policy
 from tdpo_jax.rollout import RolloutResult, record_trajectory, rollout
 
 
@@ -42,6 +37,8 @@ def evaluate_policy(
       episodes: number of initial states N ≥ 1.
       horizon: T, rollout length (static).
       discount: γ.
+    Raises:
+      ValueError: `episodes` < 1, or a parameter is NaN or inf.
     Returns:
       `normalized_discounted_payoff` (mean over episodes of (1−γ)/(1−γ^T)·Σγ^t r_t) and
       `undiscounted_return` (mean Σ r_t), each with `_std`, `_min`, `_max` over episodes, plus
@@ -49,6 +46,7 @@ def evaluate_policy(
     """
     if episodes < 1:
         raise ValueError(f"episodes must be ≥ 1, got {episodes}")
+    check_finite(params)  # a NaN policy would score a plausible-looking number on some envs
     keys = jax.random.split(key, episodes)
     result = _batched_rollout(env, horizon, params, keys, discount)
     # γ = 1 (an undiscounted average) is the limit (1−γ)/(1−γ^T) → 1/T.
@@ -157,101 +155,49 @@ def _generic_figure(plt: Any, time: np.ndarray, obs: np.ndarray, actions, reward
     return fig
 
 
-@dataclasses.dataclass(frozen=True)
-class EvaluateArgs:
-    """Evaluate a saved policy (.npz, ours or a reference agent) on a registered environment."""
+def check_policy_fits(params: Params, env: Env, env_name: str = "the env") -> None:
+    """Raises ValueError unless the policy maps the env's observation size to its action size."""
+    from tdpo_jax.policy import check_policy_fits as check_shapes
 
-    env: str
-    """Registered environment name (any: leg, pendulum, …)."""
-    policy: Path
-    """Policy .npz with PyTorch-layout keys (fc1.weight, …), as `tdpo_jax.policy.save_policy`."""
-    episodes: int = 64
-    """Number of initial states (reset keys split from PRNGKey(seed))."""
-    seed: int = 0
-    """Seed of the initial states."""
-    horizon: int | None = None
-    """Rollout length T (default: the env's tdpo_defaults['horizon'])."""
-    discount: float | None = None
-    """Discount γ of the payoff (default: the env's metric, `env_metric`: its tdpo_defaults'
-    payoff_discount, else discount)."""
-    json: Path | None = None
-    """Write the results as JSON here."""
-    plot: Path | None = None
-    """Save a trajectory plot (PNG) of the first episode here."""
-    x64: bool = False
-    """Compute in float64, as the reference does."""
-    env_option: tuple[str, ...] = ()
-    """Environment config overrides as KEY=VALUE (e.g. --env-option solver_iterations=100)."""
-    policy_kind: Literal["auto", "mlp", "transformed"] = "auto"
-    """'mlp': our policy (output = action); 'transformed': a baseline's policy with its action
-    squash/scale and observation normalisation (`tdpo_jax.baselines.saved_policy`); 'auto':
-    'transformed' if the file has `transform.*` keys."""
+    check_shapes(params, env.observation_size, env.action_size, env_name)
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Entry point of `python -m tdpo_jax.evaluate`; exits 2 with a message on bad input."""
-    args = tyro.cli(
-        EvaluateArgs, args=argv, prog="python -m tdpo_jax.evaluate",
-        description=EvaluateArgs.__doc__,
-    )  # fmt: skip
-    if args.x64:
-        jax.config.update("jax_enable_x64", True)
-    try:
-        results = _run(args)
-    except (ValueError, FileNotFoundError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        sys.exit(2)
-    print(json.dumps(results, indent=2))
+def horizon_and_discount(
+    env: Env, horizon: int | None, discount: float | None, env_name: str = "the env"
+) -> tuple[int, float]:
+    """The given horizon and discount, else the env's own metric (`env_metric`); checked.
 
-
-def _run(args: EvaluateArgs) -> dict[str, Any]:
-    from tdpo_jax import envs
-    from tdpo_jax.cli import parse_env_options
-
-    if args.episodes < 1:
-        raise ValueError(f"--episodes must be ≥ 1, got {args.episodes}")
-    if not args.policy.is_file():
-        raise FileNotFoundError(f"policy file {str(args.policy)!r} does not exist")
-    env = envs.make(args.env, **parse_env_options(args.env_option))
-    params, env = _load_for_env(args, env)
-    check_policy_fits(params, env.observation_size, env.action_size, args.env)
+    Raises:
+      ValueError: neither given nor in the env's defaults, or out of range.
+    """
     metric_horizon, metric_discount = env_metric(env)
-    horizon = args.horizon or metric_horizon
-    discount = args.discount if args.discount is not None else metric_discount
+    horizon = horizon or metric_horizon
+    discount = discount if discount is not None else metric_discount
     if horizon is None or discount is None:
-        raise ValueError(f"{args.env} has no tdpo_defaults: pass --horizon and --discount")
+        raise ValueError(f"{env_name} has no tdpo_defaults: pass --horizon and --discount")
     if horizon < 1 or not 0.0 < discount <= 1.0:
         raise ValueError(f"need horizon ≥ 1 and 0 < discount ≤ 1, got {horizon}, {discount}")
-    dtype = jnp.zeros(()).dtype
-    params = jax.tree.map(lambda x: x.astype(dtype), params)
-    key = jax.random.PRNGKey(args.seed)
-    results: dict[str, Any] = {"env": args.env, "policy": str(args.policy), "seed": args.seed}
-    results.update(evaluate_policy(env, params, key, args.episodes, horizon, discount))
-    results["dtype"] = str(dtype)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(results, indent=2) + "\n")
-    if args.plot:
-        args.plot.parent.mkdir(parents=True, exist_ok=True)
-        plot_episode(env, params, jax.random.split(key, args.episodes)[0], horizon, args.plot)
-    return results
+    return horizon, discount
 
 
-def _load_for_env(args: EvaluateArgs, env: Env) -> tuple[Params, Env]:
-    """The policy's MLP and the env it acts in (a baseline's transform wraps the env)."""
+def load_for_env(path: str | Path, env: Env, kind: str = "auto") -> tuple[Params, Env]:
+    """A saved policy's MLP and the env it acts in: ours as it is ('mlp'), or a baseline's with
+    its action squash/scale and observation normalisation wrapped around the env
+    ('transformed', `tdpo_jax.baselines.saved_policy`); 'auto' picks by the file's keys.
+
+    Raises:
+      ValueError: a baseline's file read as 'mlp', or an unknown kind.
+    """
     from tdpo_jax.baselines import saved_policy
 
-    transformed = saved_policy.has_transform(args.policy)
-    kind = args.policy_kind
+    transformed = saved_policy.has_transform(path)
     if kind == "auto":
         kind = "transformed" if transformed else "mlp"
     if kind == "mlp" and transformed:
-        raise ValueError(f"{args.policy} is a baseline's policy: pass --policy-kind transformed")
+        raise ValueError(f"{path} is a baseline's policy: pass --policy-kind transformed")
     if kind == "mlp":
-        return load_policy(args.policy), env
-    params, transform = saved_policy.load_transformed_policy(args.policy)
+        return load_policy(path), env
+    if kind != "transformed":
+        raise ValueError(f"policy kind must be 'auto', 'mlp' or 'transformed', got {kind!r}")
+    params, transform = saved_policy.load_transformed_policy(path)
     return params, saved_policy.PolicyTransformEnv(env, transform)
-
-
-if __name__ == "__main__":
-    main()

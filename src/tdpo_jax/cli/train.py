@@ -1,0 +1,320 @@
+"""`python -m tdpo_jax.train`: train TDPO on a registered env and write a run directory.
+
+Every TDPO setting is a flag generated from `TDPOConfig` and `HParams` (their docstrings become the
+help), so the CLI cannot drift from the library. Unset flags take the env's `tdpo_defaults`, then
+the reference's values; `--help` after `--env NAME` shows that env's values as the defaults.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+import typing
+from pathlib import Path
+from typing import Annotated, Any
+
+import tyro
+
+from tdpo_jax.cli import enable_x64, exit_with_error, parse_args, parse_env_options, run_or_exit
+
+
+def _flag(help: str, hint: str | None = None, metavar: str | None = None) -> Any:
+    """A flag's help (one paragraph), default hint and metavar (tyro's own shows `{None}|INT`)."""
+    return tyro.conf.arg(help=" ".join(help.split()), help_behavior_hint=hint, metavar=metavar)
+
+
+@dataclasses.dataclass(frozen=True)
+class RunArgs:
+    """Train TDPO on a registered environment; writes metrics, checkpoints, logs and the policy to
+    a run directory. `--resume RUN_DIR` continues an interrupted run."""
+
+    env: Annotated[
+        str | None,
+        _flag("Registered environment name (the list: `python -m tdpo_jax.envs`).",
+              "(required unless --resume)", "NAME"),
+    ] = None  # fmt: skip
+    iterations: Annotated[
+        int | None,
+        _flag("TDPO iterations in total.", "(default: 100; with --resume: the run's own)", "INT"),
+    ] = None
+    num_timesteps: Annotated[
+        int | None,
+        _flag("Budget in env steps instead of --iterations, rounded up to whole iterations "
+              "(every iteration simulates the same number of steps).", "(default: none)", "INT"),
+    ] = None  # fmt: skip
+    chunk: Annotated[
+        int | None,
+        _flag("Iterations per jitted chunk; progress, metrics and checkpoints happen between "
+              "chunks.", "(default: one iteration, then chunks of about --chunk-seconds)",
+              "INT"),
+    ] = None  # fmt: skip
+    chunk_seconds: Annotated[
+        float | None,
+        _flag("Wall seconds per chunk when --chunk is not given.", "(default: 20)", "FLOAT"),
+    ] = None
+    seed: Annotated[
+        int | None,
+        _flag("PRNG seed of the policy initialisation and of all sampling.",
+              "(default: 0; with --resume: the run's own)", "INT"),
+    ] = None  # fmt: skip
+    run_dir: Annotated[
+        Path | None,
+        _flag("Output directory; must not exist or be empty, unless --overwrite.",
+              "(default: a new runs/<env>-seed<seed>-<date>-<time>-<random>)", "DIR"),
+    ] = None  # fmt: skip
+    overwrite: bool = False
+    """Replace the run in an existing --run-dir (only a run's own files are removed)."""
+    resume: Annotated[
+        Path | None,
+        _flag("Continue the run in this directory from its latest checkpoint, with its saved "
+              "settings; ends bit-identical to an uninterrupted run.", "(default: a new run)",
+              "RUN_DIR"),
+    ] = None  # fmt: skip
+    allow_config_change: bool = False
+    """With --resume: accept settings that differ from the run's saved ones."""
+    x64: bool = False
+    """Compute in float64, as the reference does (slower on GPUs); --resume keeps the run's."""
+    env_option: tuple[str, ...] = ()
+    """Environment config overrides as KEY=VALUE (e.g. --env-option dt=0.01)."""
+    log: Annotated[
+        str | None,
+        _flag("Extra metric sinks, comma-separated: tensorboard (<run_dir>/tensorboard), wandb "
+              "(`pip install wandb`; project from WANDB_PROJECT), or none. stdout and "
+              "metrics.jsonl are always written.", "(default: tensorboard)", "TARGETS"),
+    ] = None  # fmt: skip
+    checkpoint: bool = True
+    """Save checkpoints (the whole TrainState, orbax) in <run_dir>/checkpoint; needed to resume."""
+    checkpoint_every_s: Annotated[
+        float | None,
+        _flag("Save a checkpoint when this many wall seconds passed since the last one.",
+              "(default: 600)", "FLOAT"),
+    ] = None  # fmt: skip
+    checkpoint_every: Annotated[
+        int | None,
+        _flag("Also save every this many iterations (chunks end on them).",
+              "(default: by wall time only)", "INT"),
+    ] = None  # fmt: skip
+    keep_checkpoints: Annotated[
+        int | None, _flag("How many of the latest checkpoints to keep.", "(default: 3)", "INT")
+    ] = None
+    max_rejections: Annotated[
+        int | None,
+        _flag("Stop with an error after this many consecutive iterations rejected for NaN/inf "
+              "values.", "(default: 10)", "INT"),
+    ] = None  # fmt: skip
+
+
+def tdpo_flag_fields(env_defaults: dict[str, Any] | None, env_name: str | None) -> list[tuple]:
+    """(name, Optional[type] with help, default None) for every TDPOConfig and HParams field.
+
+    The default stays None (so an explicit flag can be told from an unset one); the help shows
+    `env_defaults` (the env's resolved settings) when known, else the reference's value.
+    """
+    from tdpo_jax.config import HParams, TDPOConfig, field_docs
+
+    fields = []
+    for cls in (TDPOConfig, HParams):
+        hints, docs = typing.get_type_hints(cls), field_docs(cls)
+        reference = (
+            {f.name: f.default for f in dataclasses.fields(cls)}
+            if dataclasses.is_dataclass(cls)
+            else cls._field_defaults
+        )
+        for name, hint in hints.items():
+            if env_defaults is None:
+                hint_text = (
+                    f"(default: the env's value, else {reference[name]!r}; "
+                    "`--env NAME --help` shows the env's)"
+                )
+            else:
+                hint_text = f"(default: {env_defaults[name]!r} for {env_name}"
+                hint_text += (
+                    ")" if env_defaults[name] == reference[name] else
+                    f"; reference {reference[name]!r})"
+                )  # fmt: skip
+            argument = tyro.conf.arg(
+                help=docs.get(name, ""), help_behavior_hint=hint_text, metavar=metavar(hint)
+            )
+            fields.append((name, Annotated[hint | None, argument], dataclasses.field(default=None)))
+    return fields
+
+
+def metavar(hint: Any) -> str:
+    """How a TDPO flag's value is written in --help (tyro's own would show `{None}|INT`)."""
+    if typing.get_origin(hint) is typing.Literal:
+        return "{" + ",".join(map(str, typing.get_args(hint))) + "}"
+    if typing.get_origin(hint) is tuple:
+        item = metavar(typing.get_args(hint)[0])
+        return f"{item} [{item} ...]"
+    return "{True,False}" if hint is bool else hint.__name__.upper()
+
+
+def train_args_class(env_defaults: dict[str, Any] | None = None, env_name: str | None = None):
+    """The flag dataclass: `RunArgs` plus one optional flag per TDPO setting."""
+    cls = dataclasses.make_dataclass(
+        "TrainArgs", tdpo_flag_fields(env_defaults, env_name), bases=(RunArgs,), frozen=True
+    )
+    cls.__doc__ = RunArgs.__doc__
+    return cls
+
+
+def peek_env_defaults(argv: list[str]) -> tuple[str | None, dict[str, Any] | None]:
+    """(env name, its resolved TDPO settings) if argv names a valid env, else (name, None)."""
+    name, options = None, []
+    for i, arg in enumerate(argv):
+        value = argv[i + 1] if i + 1 < len(argv) else None
+        if arg.startswith("--env="):
+            name = arg.partition("=")[2]
+        elif arg == "--env":
+            name = value
+        elif arg in ("--env-option", "--env_option"):  # a tuple flag: values up to the next flag
+            following = argv[i + 1 :]
+            flags = [j for j, v in enumerate(following) if v.startswith("-")]
+            options += following[: flags[0] if flags else None]
+    if name is None:
+        return None, None
+    try:
+        from tdpo_jax import envs
+        from tdpo_jax.config import for_env
+
+        config, hparams = for_env(envs.make(name, **parse_env_options(options)))
+    except ValueError:
+        return name, None  # the real run reports it
+    return name, {**dataclasses.asdict(config), **hparams._asdict()}
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of `python -m tdpo_jax.train`; exits 2 with one line on bad input, 3 when
+    training stops on non-finite values, 130 / 143 after SIGINT / SIGTERM (state saved)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    env_name, env_defaults = (
+        peek_env_defaults(argv) if "--help" in argv or "-h" in argv else (None, None)
+    )
+    args = parse_args(
+        train_args_class(env_defaults, env_name),
+        argv,
+        "python -m tdpo_jax.train",
+        " ".join(RunArgs.__doc__.split()),
+    )
+    from tdpo_jax.signals import EXIT_STATUS
+    from tdpo_jax.train import NonFiniteError, TrainingInterrupted
+
+    try:
+        run_or_exit(lambda: _run(args))
+    except NonFiniteError as error:
+        exit_with_error(str(error), status=3)
+    except TrainingInterrupted as stop:
+        # The device may still be running the chunk that was cut short; a normal exit would wait
+        # for it. Everything is saved and closed by now, so leave at once.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(EXIT_STATUS.get(stop.reason, 130))
+
+
+# RunArgs flag → RunOptions field: the run options a flag sets (unset flags: the run's own on
+# --resume, else RunOptions' defaults).
+_OPTION_FLAGS = {
+    "chunk": "chunk_size",
+    "chunk_seconds": "chunk_seconds",
+    "log": "log",
+    "checkpoint_every_s": "checkpoint_every_s",
+    "checkpoint_every": "checkpoint_every",
+    "keep_checkpoints": "keep_checkpoints",
+    "max_rejections": "max_consecutive_rejections",
+}
+
+
+def _run(args: Any) -> None:
+    from tdpo_jax.progress import parse_log_targets
+    from tdpo_jax.run import RunOptions
+
+    given = {
+        field: getattr(args, flag)
+        for flag, field in _OPTION_FLAGS.items()
+        if getattr(args, flag) is not None
+    }
+    if "log" in given:
+        given["log"] = parse_log_targets(given["log"])
+    if not args.checkpoint:
+        given["checkpoint"] = False
+    RunOptions(**given).validate()  # bad options: one line, before anything is read or made
+    if args.resume is not None:
+        _resume(args, given)
+    else:
+        _new_run(args, RunOptions(**given))
+
+
+def _tdpo_overrides(args: Any) -> dict[str, Any]:
+    run_fields = {f.name for f in dataclasses.fields(RunArgs)}
+    return {
+        f.name: getattr(args, f.name)
+        for f in dataclasses.fields(args)
+        if f.name not in run_fields and getattr(args, f.name) is not None
+    }
+
+
+def _new_run(args: Any, options: Any) -> None:
+    import jax
+
+    from tdpo_jax import envs
+    from tdpo_jax.config import for_env
+    from tdpo_jax.run import run_training
+
+    if args.env is None:
+        raise ValueError("--env NAME is required (or --resume RUN_DIR)")
+    if args.allow_config_change:
+        raise ValueError("--allow-config-change goes with --resume RUN_DIR")
+    enable_x64(args.x64)
+    env_options = parse_env_options(args.env_option)
+    env = envs.make(args.env, **env_options)
+    config, hparams = for_env(env, **_tdpo_overrides(args))
+    iterations = args.iterations
+    if iterations is None and args.num_timesteps is None:
+        iterations = 100
+    device = jax.devices()[0]
+    print(f"tdpo_jax: env {args.env} on {device.platform} ({device.device_kind})")
+    print("config: " + json.dumps(dataclasses.asdict(config)))
+    print("hparams: " + json.dumps(hparams._asdict()))
+    run_training(
+        env,
+        config,
+        hparams,
+        seed=0 if args.seed is None else args.seed,
+        env_name=args.env,
+        num_iterations=iterations,
+        num_timesteps=args.num_timesteps,
+        run_dir=args.run_dir,
+        env_options=env_options,
+        options=options,
+        overwrite=args.overwrite,
+    )
+
+
+def _resume(args: Any, options: dict[str, Any]) -> None:
+    from tdpo_jax.run import resume_training
+    from tdpo_jax.rundir import read_run_config
+
+    if args.run_dir is not None or args.overwrite:
+        raise ValueError("--resume RUN_DIR continues that directory: drop --run-dir/--overwrite")
+    record = read_run_config(args.resume)
+    enable_x64(args.x64 or bool(record.get("x64")))
+    changes = _tdpo_overrides(args)
+    if args.env is not None:
+        changes["env"] = args.env
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    if args.env_option:
+        changes["env_options"] = {
+            **record.get("env_options", {}),
+            **parse_env_options(args.env_option),
+        }
+    resume_training(
+        args.resume,
+        num_iterations=args.iterations,
+        num_timesteps=args.num_timesteps,
+        options=options,
+        changes=changes,
+        allow_config_change=args.allow_config_change,
+    )
