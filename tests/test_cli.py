@@ -118,3 +118,32 @@ def test_no_library_module_imports_the_cli():
             if any(n == "tdpo_jax.cli" or n.startswith("tdpo_jax.cli.") for n in names):
                 offenders.append(str(path.relative_to(root)))
     assert offenders == []
+
+
+def test_config_file_sets_a_run_and_flags_override_it(tmp_path):
+    # a best_config.json-style file (python -m tdpo_jax.hpo) starts a run with its settings;
+    # a flag given beside it wins; the new run's config.json records what was used
+    settings = {
+        "env": "pendulum",
+        "env_options": {"episode_length": 20},
+        "seed": 3,
+        "config": {"horizon": 20, "num_pairs": 4, "line_search_states": 2},
+        "hparams": {"cg_damping": 0.25, "discount": 0.9},
+        "x64": False,
+    }
+    path = tmp_path / "best_config.json"
+    path.write_text(json.dumps(settings))
+    run_dir = tmp_path / "run"
+    result = train_cli("--config", str(path), "--discount", "0.8", "--iterations", "1",
+                       "--run-dir", str(run_dir), "--log", "none")  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    record = json.loads((run_dir / "config.json").read_text())
+    assert record["env"] == "pendulum" and record["seed"] == 3
+    assert record["env_options"] == {"episode_length": 20}
+    assert record["config"]["num_pairs"] == 4 and record["config"]["horizon"] == 20
+    assert record["hparams"]["cg_damping"] == 0.25 and record["hparams"]["discount"] == 0.8
+    bad = tmp_path / "bad.json"
+    bad.write_text("[1, 2]")
+    result = train_cli("--config", str(bad), "--run-dir", str(tmp_path / "other"))
+    assert result.returncode == 2
+    assert "holds none of" in result.stderr and len(result.stderr.strip().splitlines()) == 1

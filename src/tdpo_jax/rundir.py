@@ -134,6 +134,33 @@ def read_run_config(run_dir: str | Path) -> dict[str, Any]:
     return record
 
 
+SETTINGS_KEYS = ("env", "env_options", "seed", "config", "hparams", "x64")
+
+
+def read_settings_file(path: str | Path) -> dict[str, Any]:
+    """The run settings of a JSON file in a run's config.json layout (a run's own config.json,
+    or `python -m tdpo_jax.hpo`'s best_config.json): its keys among SETTINGS_KEYS; others
+    (device, budget, run options) are left out.
+
+    Raises:
+      FileNotFoundError: no such file. ValueError: not JSON, not an object, or none of the keys,
+        or "config" / "hparams" / "env_options" not objects.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"--config {str(path)!r}: no such file")
+    try:
+        record = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"--config: {path} is not valid JSON ({error})") from None
+    if not isinstance(record, dict) or not set(record) & set(SETTINGS_KEYS):
+        raise ValueError(f"--config: {path} holds none of {list(SETTINGS_KEYS)}")
+    for key in ("config", "hparams", "env_options"):
+        if not isinstance(record.get(key, {}), dict):
+            raise ValueError(f"--config: {path}: {key!r} must be an object of settings")
+    return {k: record[k] for k in SETTINGS_KEYS if k in record}
+
+
 def read_rows(path: str | Path) -> list[dict[str, Any]]:
     """Every complete row of a metrics.jsonl (a half-written last line is left out)."""
     rows = []

@@ -11,6 +11,7 @@ import dataclasses
 import json
 import os
 import sys
+import types
 import typing
 from pathlib import Path
 from typing import Annotated, Any
@@ -63,6 +64,12 @@ class RunArgs:
         Path | None,
         _flag("Output directory; must not exist or be empty, unless --overwrite.",
               "(default: a new runs/<env>-seed<seed>-<date>-<time>-<random>)", "DIR"),
+    ] = None  # fmt: skip
+    config: Annotated[
+        Path | None,
+        _flag("Start from the settings in this JSON file (a run directory's config.json, or "
+              "`python -m tdpo_jax.hpo`'s best_config.json: env, env_options, seed, config, "
+              "hparams, x64); flags given as well override it.", "(default: none)", "FILE"),
     ] = None  # fmt: skip
     overwrite: bool = False
     """Replace the run in an existing --run-dir (only a run's own files are removed)."""
@@ -148,6 +155,8 @@ def metavar(hint: Any) -> str:
     if typing.get_origin(hint) is tuple:
         item = metavar(typing.get_args(hint)[0])
         return f"{item} [{item} ...]"
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):  # e.g. float | None
+        return metavar(next(a for a in typing.get_args(hint) if a is not type(None)))
     return "{True,False}" if hint is bool else hint.__name__.upper()
 
 
@@ -262,27 +271,35 @@ def _new_run(args: Any, options: Any) -> None:
     from tdpo_jax.config import for_env
     from tdpo_jax.run import run_training
 
-    if args.env is None:
-        raise ValueError("--env NAME is required (or --resume RUN_DIR)")
+    base = {}
+    if args.config is not None:
+        from tdpo_jax.rundir import read_settings_file
+
+        base = read_settings_file(args.config)
+    env_name = args.env or base.get("env")
+    if env_name is None:
+        raise ValueError("--env NAME is required (or --resume RUN_DIR, or --config FILE)")
     if args.allow_config_change:
         raise ValueError("--allow-config-change goes with --resume RUN_DIR")
-    enable_x64(args.x64)
-    env_options = parse_env_options(args.env_option)
-    env = envs.make(args.env, **env_options)
-    config, hparams = for_env(env, **_tdpo_overrides(args))
+    enable_x64(args.x64 or bool(base.get("x64")))
+    env_options = {**base.get("env_options", {}), **parse_env_options(args.env_option)}
+    env = envs.make(env_name, **env_options)
+    settings = {**base.get("config", {}), **base.get("hparams", {}), **_tdpo_overrides(args)}
+    config, hparams = for_env(env, **settings)
+    seed = args.seed if args.seed is not None else base.get("seed", 0)
     iterations = args.iterations
     if iterations is None and args.num_timesteps is None:
         iterations = 100
     device = jax.devices()[0]
-    print(f"tdpo_jax: env {args.env} on {device.platform} ({device.device_kind})")
+    print(f"tdpo_jax: env {env_name} on {device.platform} ({device.device_kind})")
     print("config: " + json.dumps(dataclasses.asdict(config)))
     print("hparams: " + json.dumps(hparams._asdict()))
     run_training(
         env,
         config,
         hparams,
-        seed=0 if args.seed is None else args.seed,
-        env_name=args.env,
+        seed=seed,
+        env_name=env_name,
         num_iterations=iterations,
         num_timesteps=args.num_timesteps,
         run_dir=args.run_dir,
@@ -296,8 +313,11 @@ def _resume(args: Any, options: dict[str, Any]) -> None:
     from tdpo_jax.run import resume_training
     from tdpo_jax.rundir import read_run_config
 
-    if args.run_dir is not None or args.overwrite:
-        raise ValueError("--resume RUN_DIR continues that directory: drop --run-dir/--overwrite")
+    if args.run_dir is not None or args.overwrite or args.config is not None:
+        raise ValueError(
+            "--resume RUN_DIR continues that directory with its settings: drop "
+            "--run-dir/--overwrite/--config"
+        )
     record = read_run_config(args.resume)
     enable_x64(args.x64 or bool(record.get("x64")))
     changes = _tdpo_overrides(args)
