@@ -87,7 +87,7 @@ CASES = [
     ("train", ["--env", "pendulum", "--run-dir", "{a_file}"], "is a file, not a directory"),
     ("train", ["--env", "pendulum", "--run-dir", "{a_file}/sub"], "Not a directory"),
     ("train", ["--env", "pendulum", "--run-dir", "{nonempty}", "--overwrite"], "also holds"),
-    ("train", [], "--env NAME is required (or --resume RUN_DIR)"),
+    ("train", [], "--env NAME is required (or --resume RUN_DIR, or --config FILE)"),
     ("train", ["--resume", "{nonempty}/nothing"], "no run there (no config.json)"),
     ("train", ["--resume", "{bad_json_run}"], "is not valid JSON"),
     (
@@ -122,7 +122,7 @@ CASES = [
     ("sweep", ["--env", "pendulum", "--set", "bogus=1"], "unknown TDPO setting(s) ['bogus']"),
     ("sweep", ["--env", "nope"], "unknown environment 'nope'"),
     ("bench", ["--envs", "nope", "--lanes", "0"], "unknown env(s) ['nope']"),
-    ("bench", ["--envs", "pendulum", "--solvers", "fast"], "--solvers takes 'default'"),
+    ("bench", ["--envs", "pendulum", "--solvers", "fast"], "--solvers takes default, mjx, fused, got ['fast']"),
     ("bench", ["--envs", "pendulum", "--sections", "x"], "--sections takes raw"),
     ("bench", ["--envs", "pendulum", "--env-option", "dt=-1"], "env pendulum: invalid dt=-1"),
     ("bench", ["--envs", "pendulum", "--horizon", "0"], "invalid horizon=0"),

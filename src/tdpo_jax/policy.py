@@ -126,7 +126,7 @@ def load_policy(path: str | Path, dtype: jnp.dtype | None = None) -> Params:
         `<layer>.bias` pairs of one MLP (fc1 … fc<n>_mu, each layer's input the previous one's
         output).
     """
-    return params_from_arrays(_read_npz(path), dtype, source=str(path))
+    return params_from_arrays(read_npz(path), dtype, source=str(path))
 
 
 def params_from_arrays(
@@ -152,7 +152,13 @@ def params_from_arrays(
     return params
 
 
-def _read_npz(path: str | Path) -> dict[str, np.ndarray]:
+def read_npz(path: str | Path) -> dict[str, np.ndarray]:
+    """All arrays of an .npz (no pickled objects).
+
+    Raises:
+      FileNotFoundError: there is no such file.
+      ValueError: it is not a readable .npz archive (truncated, text, a single .npy, pickles).
+    """
     try:
         data = np.load(path, allow_pickle=False)
         if not isinstance(data, np.lib.npyio.NpzFile):

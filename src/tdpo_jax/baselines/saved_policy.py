@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from brax.envs.base import Env, State, Wrapper
 
-from tdpo_jax.policy import Params, params_from_arrays
+from tdpo_jax.policy import Params, params_from_arrays, read_npz
 
 SQUASHES = ("none", "tanh", "clip")
 _PREFIX = "transform."
@@ -98,8 +98,7 @@ def save_transformed_policy(path: str | Path, params: Params, transform: PolicyT
 
 def has_transform(path: str | Path) -> bool:
     """Whether a policy .npz carries a `PolicyTransform` (a baseline's policy)."""
-    with np.load(path) as data:
-        return any(key.startswith(_PREFIX) for key in data.files)
+    return any(key.startswith(_PREFIX) for key in read_npz(path))
 
 
 def load_transformed_policy(
@@ -110,8 +109,7 @@ def load_transformed_policy(
     Raises:
       ValueError: a transform key is missing or the squash is unknown.
     """
-    with np.load(path) as data:
-        flat = {key: data[key] for key in data.files}
+    flat = read_npz(path)
     fields = {
         key.removeprefix(_PREFIX): flat.pop(key) for key in list(flat) if key.startswith(_PREFIX)
     }

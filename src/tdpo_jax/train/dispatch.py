@@ -82,11 +82,18 @@ class ChunkRunner:
             return self.compiled[size]
         start = time.perf_counter()
         result: dict[str, Any] = {}
+        # jax's context-manager settings (`jax.enable_x64(True)`, a matmul precision) are
+        # thread-local: the compile thread must trace under the caller's, not the defaults.
+        x64 = bool(jax.config.jax_enable_x64)
+        precision = jax.config.jax_default_matmul_precision
 
         def compile_chunk() -> None:
             try:
-                lowered = jax.jit(make_chunk(self.env, self.config, size)).lower(state, hparams)
-                result["fn"] = lowered.compile()
+                with jax.enable_x64(x64), jax.default_matmul_precision(precision):
+                    lowered = jax.jit(make_chunk(self.env, self.config, size)).lower(
+                        state, hparams
+                    )
+                    result["fn"] = lowered.compile()
             except BaseException as error:  # handed to the main thread below
                 result["error"] = error
 
