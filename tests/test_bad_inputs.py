@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from tdpo_jax import envs
-from tdpo_jax.cli import bench, evaluate, sweep, train
+from tdpo_jax.cli import bench, compare, evaluate, export, hpo, render, sweep, train
 from tdpo_jax.config import HParams, for_env, validate_hparams
 from tdpo_jax.policy import init_policy, load_policy, save_policy
 from tdpo_jax.run import RunOptions
@@ -24,8 +24,13 @@ from tdpo_jax.sweep import run_sweep
 from tdpo_jax.train import fit, make_train
 
 COMMANDS = {"train": train.main, "sweep": sweep.main, "bench": bench.main,
-            "evaluate": evaluate.main}  # fmt: skip
+            "evaluate": evaluate.main, "render": render.main, "compare": compare.main,
+            "hpo": hpo.main, "export": export.main}  # fmt: skip
 EVAL = ["--env", "pendulum", "--policy"]
+RENDER = ["--env", "pendulum", "--policy", "{good}", "--out", "{scratch}/p.gif"]
+COMPARE = ["--env", "pendulum", "--methods", "tdpo", "--seeds", "1", "--out", "{scratch}/compare"]
+HPO = ["--env", "pendulum", "--out-dir", "{scratch}/hpo"]
+EXPORT = ["--policy", "{good}", "--format", "c", "--out", "{scratch}/export"]
 
 # (command, arguments, text the one error line must contain). {name} is a file from `inputs`.
 CASES = [
@@ -144,6 +149,40 @@ CASES = [
     ("evaluate", [*EVAL, "{good}", "--discount", "1.5"], "0 < discount ≤ 1"),
     ("evaluate", [*EVAL, "{good}", "--json", "{nonempty}"], "--json"),
     ("evaluate", [*EVAL, "{good}", "--env-option", "dt=0"], "invalid dt=0"),
+    ("render", ["--env", "nope", *RENDER[2:]], "unknown environment 'nope'"),
+    ("render", [*RENDER[:4]], "nothing to write: pass --out VIDEO and/or --strip IMAGE"),
+    ("render", [*RENDER[:4], "--out", "{nonempty}"], "--out '"),
+    ("render", [*RENDER[:4], "--strip", "{a_file}/strip.png"], "--strip '"),
+    ("render", [*RENDER, "--width", "63"], "--width 63 and --height 480 must be even and ≥ 64"),
+    ("render", [*RENDER, "--fps", "0"], "fps and slowdown must be > 0, got 0"),
+    ("render", [*RENDER, "--duration", "0.01"], "--duration 0.01 s is under two steps"),
+    ("render", [*RENDER, "--slowdown", "x"], "Error parsing --slowdown"),
+    ("render", [*EVAL, "{nonempty}/missing.npz", "--out", "x.gif"], "does not exist"),
+    ("render", [*RENDER, "--drop-height", "0.5"], "--drop-height sets the leg's fixed drop"),
+    ("compare", ["--env", "nope", *COMPARE[2:]], "unknown environment 'nope'"),
+    ("compare", [*COMPARE[:-1], "{a_file}"], "is a file, not a directory"),
+    ("compare", [*COMPARE[:-1], "{a_file}/sub"], "--out '"),
+    ("compare", [*COMPARE, "--seeds", "0"], "--seeds, --env-steps and --num-evals must be ≥ 1"),
+    ("compare", [*COMPARE, "--env-steps", "-5"], "must be ≥ 1"),
+    ("compare", [*COMPARE, "--methods", "tdpo,ppq"], "ppq"),
+    ("compare", [*COMPARE, "--option", "tdpo:discount=0.9"], "bad --option 'tdpo:discount=0.9'"),
+    ("compare", [*COMPARE, "--env-option", "dt=-1"], "invalid dt=-1"),
+    ("hpo", ["--env", "nope", *HPO[2:]], "unknown environment 'nope'"),
+    ("hpo", [*HPO[:-1], "{a_file}"], "--out-dir '"),
+    ("hpo", [*HPO, "--trials", "0"], "counts must be ≥ 1, got {'trials': 0}"),
+    ("hpo", [*HPO, "--seeds", "-1"], "counts must be ≥ 1, got {'seeds': -1}"),
+    ("hpo", [*HPO, "--eval-discount", "1.5"], "eval_discount=1.5; valid: 0 < γ < 1"),
+    ("hpo", [*HPO, "--objective", "best_last_k", "--last-k", "0"], "last_k=0 must be in 1"),
+    ("hpo", [*HPO, "--batch", "two"], "Error parsing --batch"),
+    ("hpo", [*HPO, "--storage", "hpo.db"], "is not a database URL; for SQLite: sqlite:///hpo.db"),
+    ("hpo", [*HPO, "--set", "num_pairs=0"], "invalid num_pairs=0"),
+    ("export", [*EXPORT[:-1], "{a_file}"], "--out '"),
+    ("export", [*EXPORT, "--json", "{nonempty}"], "--json '"),
+    ("export", [*EXPORT, "--check-samples", "0"], "--check-samples must be ≥ 1, got 0"),
+    ("export", [*EXPORT, "--name", "a-b"], "'a-b' is not a C identifier"),
+    ("export", [*EXPORT, "--format", "onnx", "--bench"], "--bench times the C export"),
+    ("export", ["--policy", "{truncated}", *EXPORT[2:]], "is not a readable policy .npz"),
+    ("export", [*EXPORT, "--format", "zip"], "--format"),
 ]
 
 
@@ -159,6 +198,7 @@ def inputs(tmp_path_factory):
     files["nonempty"].mkdir()
     (files["nonempty"] / "notes.txt").write_text("my notes")
     files["a_file"].write_text("not a directory")
+    files["scratch"] = root / "scratch"  # where a case that fails before writing would write
     env = envs.make("pendulum")
     config, hparams = for_env(env)
     run = root / "run"
@@ -214,6 +254,7 @@ def test_bad_command_input_is_one_clear_line(command, args, expected, inputs, ca
     assert "Traceback" not in err
     assert expected in lines[0], lines[0]
     assert {p: p.read_bytes() for p in inputs["nonempty"].iterdir()} == before  # nothing lost
+    assert [p for p in inputs["scratch"].rglob("*") if p.is_file()] == []  # nothing written
 
 
 def hp(**changes):

@@ -96,6 +96,59 @@ def test_help_after_env_shows_that_envs_defaults():
     assert "(default: 128 for pendulum_nlr_v1; reference 252)" in text  # --num-pairs
 
 
+COMMANDS = ("train", "sweep", "bench", "evaluate", "render", "compare", "hpo", "export")
+CLI_ONLY_NAMES = ("sys.argv", "jax.config.update")
+
+
+def _cli_uses(path) -> list[str]:
+    """What in a module belongs to the CLI alone: importing tyro, reading sys.argv, setting a
+    JAX flag (jax.config.update)."""
+    import ast
+
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found += [f"import {a.name}" for a in node.names if a.name.split(".")[0] == "tyro"]
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "tyro":
+            found.append(f"from {node.module} import")
+        elif isinstance(node, ast.Attribute) and ast.unparse(node) in CLI_ONLY_NAMES:
+            found.append(ast.unparse(node))
+    return found
+
+
+def test_only_the_cli_parses_argv_or_sets_jax_flags():
+    """Library modules (every command's package included) leave argv and JAX flags to
+    tdpo_jax/cli/."""
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    library = [
+        path
+        for path in [*root.glob("src/tdpo_jax/**/*.py"), *root.glob("envs/*.py")]
+        if "cli" not in path.relative_to(root).parts and path.name != "__main__.py"
+    ]
+    offenders = {str(p.relative_to(root)): uses for p in library if (uses := _cli_uses(p))}
+    assert offenders == {}
+    scanned = {str(p.relative_to(root)) for p in library}
+    assert {f"src/tdpo_jax/{c}/__init__.py" for c in COMMANDS} <= scanned  # commands' library
+    assert _cli_uses(root / "src/tdpo_jax/cli/__init__.py") == ["import tyro", "jax.config.update"]
+
+
+def test_every_command_package_only_hands_over_to_its_cli_module():
+    """`python -m tdpo_jax.<command>` runs <command>/__main__.py, which only calls
+    tdpo_jax.cli.<command>.main, and that module parses argv through `cli.parse_args`."""
+    from pathlib import Path
+
+    root = Path(__file__).parents[1] / "src/tdpo_jax"
+    mains = sorted(root.glob("*/__main__.py"))
+    assert {m.parent.name for m in mains} == set(COMMANDS)
+    for main in mains:
+        command = main.parent.name
+        code = [line for line in main.read_text().splitlines()[1:] if line.strip()]
+        assert code == [f"from tdpo_jax.cli.{command} import main", "main()"], main
+        assert "parse_args(" in (root / "cli" / f"{command}.py").read_text()
+
+
 def test_no_library_module_imports_the_cli():
     """The CLI is the top of the import graph: only tdpo_jax/cli/ and the __main__ entry points
     may import tdpo_jax.cli."""

@@ -13,7 +13,7 @@ import pytest
 import tyro
 from smooth_env import SmoothOscillator
 
-from tdpo_jax.cli import TrainArgs
+from tdpo_jax.cli.train import train_args_class
 from tdpo_jax.config import for_env
 from tdpo_jax.evaluate import evaluate_policy
 from tdpo_jax.hpo import Lanes, SearchSettings, counted_trials, open_study, run_search
@@ -81,7 +81,7 @@ def test_search_groups_static_values_resumes_and_writes_a_train_config(tmp_path)
     assert best["config"]["window"] == config.window
     # the printed command gives train the same settings
     argv = shlex.split(summary["train_command"])[3:]
-    args = tyro.cli(TrainArgs, args=argv)
+    args = tyro.cli(train_args_class(), args=argv)
     flags = {f.name: getattr(args, f.name) for f in dataclasses.fields(args)}
     overrides = {k: v for k, v in flags.items() if k in {**best["config"], **best["hparams"]}}
     overrides = {k: v for k, v in overrides.items() if v is not None}

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 from smooth_env import SmoothOscillator
 
-from tdpo_jax import envs, render
+from tdpo_jax import envs
+from tdpo_jax.cli import render as render_cli
 from tdpo_jax.drawing import leg_points
 from tdpo_jax.policy import init_policy, load_policy, save_policy
 from tdpo_jax.render import (
@@ -121,7 +122,7 @@ def test_cli_renders_a_pendulum_and_rejects_bad_input(tmp_path, capsys):
     policy = tmp_path / "policy.npz"
     save_policy(policy, init_policy(jax.random.PRNGKey(0), 3, 1))
     args = ["--env", "pendulum", "--policy", str(policy), "--duration", "2"]
-    render.main([*args, "--out", str(tmp_path / "p.gif"), "--strip", str(tmp_path / "p.png")])
+    render_cli.main([*args, "--out", str(tmp_path / "p.gif"), "--strip", str(tmp_path / "p.png")])
     summary = json.loads(capsys.readouterr().out)
     assert (summary["kind"], summary["steps"], summary["fps"]) == ("pendulum", 40, 20)
     assert iio.imread(tmp_path / "p.gif").shape[0] == summary["frames"] == 40
@@ -135,5 +136,5 @@ def test_cli_renders_a_pendulum_and_rejects_bad_input(tmp_path, capsys):
         (["--out", "x.gif", "--renderer", "mujoco"], "needs an env with an MjModel"),
     ):
         with pytest.raises(SystemExit) as exit_:
-            render.main([*args, *extra])
+            render_cli.main([*args, *extra])
         assert exit_.value.code == 2 and message in capsys.readouterr().err

@@ -91,17 +91,39 @@ def check_output_file(path: str | Path, flag: str) -> Path:
     """Checks, before any work, that `path` can be written (creating its parent directories).
 
     Raises:
-      IsADirectoryError / PermissionError: naming `flag` and the path.
+      IsADirectoryError / NotADirectoryError / PermissionError: naming `flag` and the path.
     """
     path = Path(path)
     if path.is_dir():
         raise IsADirectoryError(f"{flag} {str(path)!r} is a directory; give a file name")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise PermissionError(f"{flag} {str(path)!r}: {error.strerror or error}") from None
+    _make_directory(path.parent, flag, path)
     check_writable_dir(path.parent)
     return path
+
+
+def check_output_dir(directory: str | Path, flag: str) -> Path:
+    """Checks, before any work, that files can be written in `directory` (creating it and its
+    parents); an existing directory's files are kept.
+
+    Raises:
+      NotADirectoryError / PermissionError: naming `flag` and the path.
+    """
+    directory = Path(directory)
+    _make_directory(directory, flag, directory)
+    check_writable_dir(directory)
+    return directory
+
+
+def _make_directory(directory: Path, flag: str, path: Path) -> None:
+    """`mkdir -p directory`; an error names `flag` and `path` (and a file that is in the way)."""
+    in_the_way = [p for p in (directory, *directory.parents) if p.exists() and not p.is_dir()]
+    if in_the_way:
+        where = "" if in_the_way[0] == path else f": {str(in_the_way[0])!r}"
+        raise NotADirectoryError(f"{flag} {str(path)!r}{where} is a file, not a directory")
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise PermissionError(f"{flag} {str(path)!r}: {error.strerror or error}") from None
 
 
 def write_atomic(path: str | Path, data: str | bytes) -> None:

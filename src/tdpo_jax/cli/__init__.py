@@ -7,6 +7,10 @@ through the command package's `__main__`:
     tdpo_jax.cli.sweep     python -m tdpo_jax.sweep
     tdpo_jax.cli.bench     python -m tdpo_jax.bench
     tdpo_jax.cli.evaluate  python -m tdpo_jax.evaluate
+    tdpo_jax.cli.render    python -m tdpo_jax.render
+    tdpo_jax.cli.compare   python -m tdpo_jax.compare
+    tdpo_jax.cli.hpo       python -m tdpo_jax.hpo
+    tdpo_jax.cli.export    python -m tdpo_jax.export
 
 Library modules never import this package.
 """
@@ -33,11 +37,12 @@ def exit_with_error(message: str, status: int = 2) -> NoReturn:
     sys.exit(status)
 
 
-def run_or_exit(fn: Callable[[], Any]) -> Any:
-    """Runs `fn()`; a user error becomes one `error:` line on stderr and exit status 2."""
+def run_or_exit(fn: Callable[[], Any], also: tuple[type[Exception], ...] = ()) -> Any:
+    """Runs `fn()`; a user error (USER_ERRORS, and the exception types in `also`, e.g. the
+    ImportError of a missing optional extra) becomes one `error:` line on stderr and exit 2."""
     try:
         return fn()
-    except USER_ERRORS as error:
+    except (*USER_ERRORS, *also) as error:
         exit_with_error(str(error))
 
 

@@ -304,9 +304,3 @@ def _progress_line(
         f"batch best {batch_best}{f' ({failed} failed)' if failed else ''} | study best {best} | "
         f"{counted_trials(study)} finished"
     )
-
-
-if __name__ == "__main__":
-    from tdpo_jax.cli_tools import hpo_main
-
-    hpo_main()

@@ -17,12 +17,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
 import jax
-import tyro
 
 from tdpo_jax.baselines import settings as method_table
 
@@ -142,26 +140,3 @@ def compare(args: CompareArgs) -> list[dict[str, Any]]:
             print(f"{method} seed {run.seed}: final payoff {run.final_payoff:+.4f} → {path}")
     plot_comparison(records, args.out / "comparison.png", args.env)
     return records
-
-
-def main(argv: list[str] | None = None) -> None:
-    """Entry point of `python -m tdpo_jax.compare`; exits 2 with a message on bad input."""
-    args = tyro.cli(CompareArgs, args=argv, prog="python -m tdpo_jax.compare",
-                    description=CompareArgs.__doc__)  # fmt: skip
-    if args.x64:
-        jax.config.update("jax_enable_x64", True)
-    try:
-        import torch
-
-        torch.set_num_threads(1)  # sb3's small networks: threads only contend with JAX's
-    except ImportError:
-        pass
-    try:
-        compare(args)
-    except (ValueError, ImportError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        sys.exit(2)
-
-
-if __name__ == "__main__":
-    main()

@@ -33,9 +33,3 @@ def export_policy(params: Params, fmt: Format, out_dir: str | Path, name: str) -
     if fmt == "onnx":
         return write_onnx(params, out_dir, name)
     raise ValueError(f"unknown export format {fmt!r}; valid: 'c', 'onnx'")
-
-
-if __name__ == "__main__":
-    from tdpo_jax.cli_tools import export_main
-
-    export_main()

@@ -15,21 +15,16 @@ The pendulum envs are drawn too (a rod on its pivot). Frames and files: `tdpo_ja
 
 from __future__ import annotations
 
-import dataclasses
-import json
-import sys
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
-import tyro
 from brax.envs.base import Env, State
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 from tdpo_jax.drawing import Episode, leg_geometry, leg_points
-from tdpo_jax.policy import Params, check_policy_fits, load_policy
+from tdpo_jax.policy import Params
 from tdpo_jax.rollout import record_trajectory
 from tdpo_jax.video import (
     check_video,
@@ -192,96 +187,7 @@ def _check_outputs(
         )
 
 
-@dataclasses.dataclass(frozen=True)
-class RenderArgs:
-    """Render one greedy episode of a saved policy: a video (.mp4/.gif) and/or a frame strip."""
-
-    env: str
-    """Registered environment name: a leg (leg, leg_100hz, ...) or a pendulum env."""
-    policy: Path
-    """Policy .npz (ours, or a reference agent from experiments/reference_agents/)."""
-    out: Path | None = None
-    """Video file, .mp4 (H.264) or .gif."""
-    strip: Path | None = None
-    """Frame-strip image (e.g. .png): drawings at --strip-times above the height traces."""
-    strip_times: tuple[float, ...] = ()
-    """Times (s) of the strip's drawings (default: 8 evenly spaced over the episode)."""
-    duration: float | None = None
-    """Simulated seconds to record (default: the env's horizon, tdpo_defaults['horizon'])."""
-    drop_height: float | None = None
-    """Leg only: hip height (m) of the fixed drop (default 0.7, in the reference's fixed
-    posture θ_hip = −0.8726, θ_knee = −1.7453 rad, at rest)."""
-    random_start: bool = False
-    """Draw the initial state from the env's own distribution (key from --seed) instead of the
-    leg's fixed drop. Non-leg envs always do."""
-    seed: int = 0
-    """Reset key PRNGKey(seed): the random start, and the leg's observation-noise offset."""
-    fps: int | None = None
-    """Video frames per second (default 50, or lower where the env records fewer states)."""
-    slowdown: float = 1.0
-    """Play the video this many times slower than real time."""
-    width: int = 480
-    """Video width in pixels (even)."""
-    height: int = 480
-    """Video height in pixels (even)."""
-    renderer: Literal["matplotlib", "mujoco"] = "matplotlib"
-    """'matplotlib': the planar drawing, on any machine. 'mujoco': MuJoCo's renderer (the leg
-    only), which needs OpenGL: set MUJOCO_GL=egl (GPU machine) or MUJOCO_GL=osmesa."""
-    env_option: tuple[str, ...] = ()
-    """Environment config overrides as KEY=VALUE (applied after the fixed drop's)."""
-    x64: bool = False
-    """Compute in float64."""
-
-
-def main(argv: list[str] | None = None) -> None:
-    """Entry point of `python -m tdpo_jax.render`; exits 2 with a message on bad input."""
-    args = tyro.cli(
-        RenderArgs, args=argv, prog="python -m tdpo_jax.render", description=RenderArgs.__doc__
-    )
-    if args.x64:
-        jax.config.update("jax_enable_x64", True)
-    try:
-        summary = _run(args)
-    except (ValueError, FileNotFoundError, RuntimeError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        sys.exit(2)
-    print(json.dumps(summary, indent=2))
-
-
-def _run(args: RenderArgs) -> dict[str, Any]:
-    from tdpo_jax import envs
-    from tdpo_jax.config import parse_env_options
-
-    if args.out is None and args.strip is None:
-        raise ValueError("nothing to write: pass --out VIDEO and/or --strip IMAGE")
-    if not args.policy.is_file():
-        raise FileNotFoundError(f"policy file {str(args.policy)!r} does not exist")
-    leg = is_leg(envs.env_class(args.env))
-    if args.drop_height is not None and (not leg or args.random_start):
-        raise ValueError("--drop-height sets the leg's fixed drop: a leg env, no --random-start")
-    overrides = parse_env_options(args.env_option)
-    height = DROP_HEIGHT if args.drop_height is None else args.drop_height
-    if leg and not args.random_start:
-        overrides = {**drop_overrides(height), **overrides}
-    env = envs.make(args.env, **overrides)
-    if leg and not args.random_start:
-        _check_drop(env, height)
-    params = load_policy(args.policy, dtype=jnp.zeros(()).dtype)
-    check_policy_fits(params, env.observation_size, env.action_size, args.env)
-    horizon = env.tdpo_defaults["horizon"]
-    if args.duration is not None:
-        horizon = round(args.duration * control_rate(env))
-        if horizon < 2:
-            raise ValueError(f"--duration {args.duration} s is under two steps of {args.env}")
-    summary = render(
-        env, params, jax.random.PRNGKey(args.seed), horizon, args.out, args.strip,
-        fps=args.fps, slowdown=args.slowdown, size=(args.width, args.height),
-        renderer=args.renderer, times=args.strip_times,
-    )  # fmt: skip
-    return {"env": args.env, "policy": str(args.policy), "steps": horizon, **summary}
-
-
-def _check_drop(env: Env, height: float) -> None:
+def check_drop(env: Env, height: float) -> None:
     """The fixed posture at `height` must start with the whole leg above the ground."""
     _, knee, foot = leg_points(
         leg_geometry(env.mj_model), np.array(height), np.array(DROP_THETA_HIP),
@@ -293,7 +199,3 @@ def _check_drop(env: Env, height: float) -> None:
             f"--drop-height {height} starts the leg {-lowest:.3f} m below the ground; use a "
             f"height above {height - lowest:.3f} m"
         )
-
-
-if __name__ == "__main__":
-    main()

@@ -1,0 +1,35 @@
+"""`python -m tdpo_jax.compare`: TDPO and baselines on one env at equal env-step budgets; the
+comparison lives in `tdpo_jax.compare`, the methods in `tdpo_jax.baselines`."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from tdpo_jax.cli import enable_x64, parse_args, run_or_exit
+
+if TYPE_CHECKING:
+    from tdpo_jax.compare import CompareArgs
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of `python -m tdpo_jax.compare`; exits 2 with one line on bad input (a
+    missing [baselines] extra too)."""
+    from tdpo_jax.compare import CompareArgs
+
+    args = parse_args(CompareArgs, argv, "python -m tdpo_jax.compare", CompareArgs.__doc__)
+    enable_x64(args.x64)
+    try:
+        import torch
+
+        torch.set_num_threads(1)  # sb3's small networks: threads only contend with JAX's
+    except ImportError:
+        pass
+    run_or_exit(lambda: _run(args), also=(ImportError,))
+
+
+def _run(args: CompareArgs) -> None:
+    from tdpo_jax.compare import compare
+    from tdpo_jax.rundir import check_output_dir
+
+    check_output_dir(args.out, "--out")  # before any method trains
+    compare(args)

@@ -1,0 +1,116 @@
+"""`python -m tdpo_jax.hpo`: search TDPO settings with Optuna; the search is `tdpo_jax.hpo`."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Annotated, Literal
+
+import tyro
+
+from tdpo_jax.cli import enable_x64, parse_args, parse_env_options, run_or_exit
+
+
+@dataclasses.dataclass(frozen=True)
+class HpoArgs:
+    """Search TDPO settings with Optuna (TPE); each batch of proposals × seeds is one program."""
+
+    env: str
+    """Registered environment name."""
+    trials: int = 30
+    """Finished trials the study should hold (a resumed study counts the ones it has)."""
+    batch: int = 10
+    """Proposals per batch; batch × seeds lanes train as one compiled vmapped program (the
+    paper's Optuna runs: 10 proposals × 3 seeds a round, C.10.3)."""
+    iterations: int = 100
+    """TDPO iterations per trial (the budget every proposal gets)."""
+    seeds: int = 3
+    """Seeds per proposal, 0 … seeds−1, the same for every trial; the value is their mean."""
+    space: tuple[str, ...] = ()
+    """Searched settings as NAME=LOW:HIGH or NAME=V1,V2,... (a batch's proposals are grouped by
+    their TDPOConfig values, one program per group; each value and group size compiles once).
+    Default: discount, wasserstein_coef, trust_region_radius,
+    cg_damping, init_exploration_std and explorer_lr over a factor 10 either side of the env's."""
+    set: tuple[str, ...] = ()
+    """Fixed TDPO settings for every trial as NAME=VALUE (e.g. --set num_pairs=64)."""
+    objective: Literal["final", "best_last_k"] = "final"
+    """'final': the score of the last policy; 'best_last_k': the best score of the last k."""
+    last_k: int = 10
+    """k of --objective best_last_k."""
+    eval_episodes: int = 16
+    """Fixed initial states each score averages over."""
+    eval_seed: int = 0
+    """Seed of those states (as `python -m tdpo_jax.evaluate --seed`)."""
+    eval_discount: float | None = None
+    """γ of the score (default: the env's)."""
+    storage: Annotated[str | None, tyro.conf.arg(aliases=("--study",))] = None
+    """Optuna storage URL, e.g. sqlite:///hpo.db (resumable); default: in memory."""
+    study_name: str | None = None
+    """Study name in the storage (default: tdpo-<env>)."""
+    out_dir: Path | None = None
+    """Where trials.json, best_config.json, best_trial.json, hpo_progress.png go
+    (default: runs/hpo-<study name>)."""
+    sampler_seed: int = 0
+    """Seed of the TPE sampler."""
+    enqueue_defaults: bool = True
+    """Make the env's default settings the study's first trial (the paper's central guess)."""
+    env_option: tuple[str, ...] = ()
+    """Environment config overrides as KEY=VALUE."""
+    x64: bool = False
+    """Compute in float64."""
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of `python -m tdpo_jax.hpo`; exits 2 with one line on bad input."""
+    args = parse_args(HpoArgs, argv, "python -m tdpo_jax.hpo", HpoArgs.__doc__)
+    enable_x64(args.x64)
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)  # one line per batch is ours
+    run_or_exit(lambda: _run(args))
+
+
+def _run(args: HpoArgs) -> None:
+    import jax
+
+    from tdpo_jax import envs
+    from tdpo_jax.hpo import SearchSettings, run_search
+    from tdpo_jax.rundir import check_output_dir
+
+    study_name = args.study_name or f"tdpo-{args.env}"
+    if args.storage is not None and "://" not in args.storage:
+        raise ValueError(
+            f"--storage {args.storage!r} is not a database URL; for SQLite: "
+            f"sqlite:///{args.storage}"
+        )
+    env_options = parse_env_options(args.env_option)
+    settings = SearchSettings(
+        env=args.env,
+        env_options=env_options,
+        iterations=args.iterations,
+        seeds=args.seeds,
+        objective=args.objective,
+        last_k=args.last_k if args.objective == "best_last_k" else 1,
+        eval_episodes=args.eval_episodes,
+        eval_seed=args.eval_seed,
+        eval_discount=args.eval_discount,
+        fixed=parse_env_options(args.set),
+        space=args.space,
+        x64=args.x64,
+        trials=args.trials,
+        batch=args.batch,
+        sampler_seed=args.sampler_seed,
+        enqueue_defaults=args.enqueue_defaults,
+        out_dir=args.out_dir or Path("runs") / f"hpo-{study_name}",
+    )
+    settings.check()
+    env = envs.make(args.env, **env_options)
+    check_output_dir(settings.out_dir, "--out-dir")  # before any trial trains
+    if args.storage is not None and args.storage.startswith("sqlite:///"):
+        Path(args.storage.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
+    print(
+        f"tdpo_jax.hpo: {args.env} on {jax.devices()[0].platform} "
+        f"({jax.devices()[0].device_kind}); {args.batch} proposals × {args.seeds} seeds "
+        f"per batch, {args.iterations} iterations each"
+    )
+    run_search(env, settings, args.storage, study_name)
