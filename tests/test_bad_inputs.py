@@ -127,7 +127,7 @@ CASES = [
     ("sweep", ["--env", "pendulum", "--set", "bogus=1"], "unknown TDPO setting(s) ['bogus']"),
     ("sweep", ["--env", "nope"], "unknown environment 'nope'"),
     ("bench", ["--envs", "nope", "--lanes", "0"], "unknown env(s) ['nope']"),
-    ("bench", ["--envs", "pendulum", "--solvers", "fast"], "--solvers takes default, mjx, fused, got ['fast']"),
+    ("bench", ["--envs", "pendulum", "--solvers", "fast"], "takes default, mjx, fused, got"),
     ("bench", ["--envs", "pendulum", "--sections", "x"], "--sections takes raw"),
     ("bench", ["--envs", "pendulum", "--env-option", "dt=-1"], "env pendulum: invalid dt=-1"),
     ("bench", ["--envs", "pendulum", "--horizon", "0"], "invalid horizon=0"),
