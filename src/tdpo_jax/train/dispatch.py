@@ -90,9 +90,7 @@ class ChunkRunner:
         def compile_chunk() -> None:
             try:
                 with jax.enable_x64(x64), jax.default_matmul_precision(precision):
-                    lowered = jax.jit(make_chunk(self.env, self.config, size)).lower(
-                        state, hparams
-                    )
+                    lowered = jax.jit(make_chunk(self.env, self.config, size)).lower(state, hparams)
                     result["fn"] = lowered.compile()
             except BaseException as error:  # handed to the main thread below
                 result["error"] = error
