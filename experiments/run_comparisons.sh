@@ -6,7 +6,12 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 PY=.venv/bin/python
 OUT=experiments/results/compare
-run() { local name=$1; shift; echo "=== $name: $*"; $PY -m tdpo_jax.compare --out "$OUT/$name" "$@"; }
+# A stage STAGE+METHODS reruns only those methods of STAGE into its directory (e.g. e6_none+tdpo).
+run() { local name=$1; shift; echo "=== $name: $* ${ONLY:+--methods $ONLY}"
+  $PY -m tdpo_jax.compare --out "$OUT/$name" "$@" ${ONLY:+--methods "$ONLY"}; }
+# Brax PPO recompiles its program for every seed; a persistent cache makes seeds 1.. reuse seed 0's.
+export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-/tmp/tdpo_jax_compare_cache}
+export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=${JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS:-1}
 all="--methods tdpo,ppo,td3,trpo --seeds 8 --num-evals 10 --episodes 64 --option td3.num_envs=16"
 stage() {
   case $1 in
@@ -20,9 +25,20 @@ stage() {
     e5_[0-9]) run "$1" --env "pendulum_delay_${1#e5_}" $all --env-steps 200000 ;;
     e4_5x) run e4_5x --env pendulum_5x $all --env-steps 1000000 ;;
     e4_25x) run e4_25x --env pendulum_25x $all --env-steps 5000000 ;;
+    # TDPO alone at 1e7 env steps / seed on any stand-up pendulum (tdpo_long_pendulum_delay_3, …)
+    tdpo_long_pendulum*) run "$1" --env "${1#tdpo_long_}" --methods tdpo --seeds 8 \
+      --env-steps 10000000 --num-evals 20 ;;
+    # The equal-budget tier at 2e6 env steps / seed: TDPO and rejax PPO (eq2m_pendulum, …)
+    eq2m_pendulum*) run "$1" --env "${1#eq2m_}" --methods tdpo,rejax_ppo --seeds 8 \
+      --env-steps 2000000 --num-evals 20 ;;
+    # The equal-budget tier with TD3 at 5e5 env steps / seed (what TD3 fits on this CPU)
+    eq500k_pendulum*) run "$1" --env "${1#eq500k_}" --methods tdpo,rejax_ppo,td3 --seeds 8 \
+      --env-steps 500000 --num-evals 10 --option td3.num_envs=16 ;;
     *) echo "unknown stage $1"; return 1 ;;
   esac
 }
 stages=${*:-e1_v1_long e1_v1 e6_none e6_20 e6_2 e6_200 e5_1 e5_3 e5_5}
-for s in $stages; do stage "$s"; done
+for s in $stages; do
+  case $s in *+*) ONLY=${s#*+} stage "${s%%+*}" ;; *) ONLY= stage "$s" ;; esac
+done
 echo "=== all done"

@@ -16,6 +16,7 @@ from tdpo_jax import envs
 from tdpo_jax.baselines.common import MethodRun
 from tdpo_jax.baselines.saved_policy import PolicyTransformEnv, identity_transform, squash_action
 from tdpo_jax.baselines.scoring import ScoringSpec, score_once, scoring_spec
+from tdpo_jax.evaluate import env_metric
 from tdpo_jax.policy import apply_policy, init_policy
 
 pytest.importorskip("rejax")
@@ -231,3 +232,16 @@ def test_short_training_improves_on_an_easy_env(method, steps, tmp_path):
 def test_scoring_spec_uses_the_env_config_discount():
     spec = scoring_spec(envs.make("pendulum_25x"))
     assert (spec.horizon, spec.discount) == (5000, 0.9996)
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["pendulum", "pendulum_5x", "pendulum_delay_3", "pendulum_nonlocal_20", "pendulum_nlr_v2"],
+)
+def test_compare_scores_at_the_env_metric_not_the_tdpo_training_discount(name):
+    # The stand-up pendulums train TDPO at 1 − dt/τ and are scored at Table 3's γ: every method
+    # of `compare` must be scored at the latter (evaluate.env_metric), whatever TDPO trains with.
+    env = envs.make(name)
+    spec = scoring_spec(env)
+    assert (spec.horizon, spec.discount) == pytest.approx(env_metric(env))
+    assert spec.discount == env.config.discount
