@@ -28,6 +28,9 @@ stage() {
     # TDPO alone at 1e7 env steps / seed on any stand-up pendulum (tdpo_long_pendulum_delay_3, …)
     tdpo_long_pendulum*) run "$1" --env "${1#tdpo_long_}" --methods tdpo --seeds 8 \
       --env-steps 10000000 --num-evals 20 ;;
+    # TDPO alone at N·1e6 env steps / seed where 1e7 is not converged (tdpo_75m_pendulum_5x, …)
+    tdpo_[0-9]*m_pendulum*) local n=${1#tdpo_}; n=${n%%m_*}
+      run "$1" --env "${1#tdpo_*m_}" --methods tdpo --seeds 8 --env-steps "${n}000000" --num-evals 20 ;;
     # The equal-budget tier at 2e6 env steps / seed: TDPO and rejax PPO (eq2m_pendulum, …)
     eq2m_pendulum*) run "$1" --env "${1#eq2m_}" --methods tdpo,rejax_ppo --seeds 8 \
       --env-steps 2000000 --num-evals 20 ;;
