@@ -28,31 +28,41 @@ def eight_devices():
 
 def test_sharded_sweep_equals_the_single_device_sweep_bit_for_bit(monkeypatch):
     """6 lanes (2 settings × 3 seeds) on 8 devices: padded to 16, blocks of 2 lanes. Every leaf of
-    the final states and metrics that run_sweep's program returns is compared."""
+    the final states and metrics that run_sweep's program returns is compared with the plain
+    one-device program. The sweep reports progress (as the CLI does by default): each reported
+    iteration brings the 6 lanes' payoffs once and nothing from the 10 padding copies."""
     env = envs.make("pendulum")
     grid, seeds = {"cg_damping": [0.1, 2.0]}, [0, 1, 2]
     config, base = for_env(env, **TINY)
     keys, hparams = sweep.stack_lanes(sweep.grid_points(grid, seeds), base)
-    train = jax.vmap(make_train(config=config, env=env, num_iterations=3))
+    train = jax.vmap(make_train(env, config, 2))
     single = jax.device_get(jax.jit(train)(keys, hparams))  # the sweep before sharding
-    returned = []
+    returned, heard = [], {}
 
-    def recording_run_lanes(*args):
-        returned.append(jax.device_get(run_lanes(*args)))
+    def recording_run_lanes(*args, **options):
+        returned.append(jax.device_get(run_lanes(*args, **options)))
         return returned[-1]
+
+    def progress(env_steps, metrics):
+        payoffs = heard.setdefault(int(metrics["train/iteration"]), [])
+        payoffs.append(metrics["train/normalized_payoff"])
 
     run_lanes = sharding.run_lanes
     monkeypatch.setattr(sharding, "run_lanes", recording_run_lanes)
-    result = sweep.run_sweep(env, grid, seeds=seeds, iterations=3, devices=8, **TINY)
+    result = sweep.run_sweep(env, grid, seeds=seeds, iterations=2, devices=8,
+                             progress_fn=progress, progress_every=1, **TINY)  # fmt: skip
     (sharded,) = returned
     paths = jax.tree_util.tree_leaves_with_path(single)
     for (path, expected), actual in zip(paths, jax.tree.leaves(sharded), strict=True):
         np.testing.assert_array_equal(actual, expected, err_msg=jax.tree_util.keystr(path))
-    curves = np.asarray(result["payoff_curves"])
+    curves = np.asarray(result["payoff_curves"])  # [6 lanes, 2 iterations]
     np.testing.assert_array_equal(curves, single[1].normalized_payoff)
     assert len(np.unique(curves[:, -1])) == 6  # every lane trained differently
     assert not np.array_equal(curves[:, 0], curves[:, -1])  # and the policies moved
     assert result["device"] == "cpu:cpu ×8"
+    assert sorted(heard) == [1, 2]
+    for iteration, payoffs in heard.items():  # the callback's float32 → Python float: exact
+        np.testing.assert_array_equal(sorted(payoffs), sorted(curves[:, iteration - 1]))
 
 
 def test_the_sharded_program_places_the_lanes_on_every_device():
@@ -112,7 +122,7 @@ def test_hpo_batch_on_eight_devices_equals_one_device():
         eval_episodes=2, eval_seed=0, eval_discount=None, fixed=TINY, space=(), x64=False,
     )  # fmt: skip
     config, base = for_env(env, **TINY)
-    proposals = [{}, {"cg_damping": 0.5}, {"discount": 0.95}]
+    proposals = [{}, {"cg_damping": 0.5}, {"wasserstein_coef": 1.0}]
     results = {}
     for devices in (1, 8):
         lanes = Lanes(env, dataclasses.replace(search, devices=devices))
@@ -123,7 +133,8 @@ def test_hpo_batch_on_eight_devices_equals_one_device():
 
 
 def test_bench_measures_the_sweep_on_one_and_eight_devices():
-    settings = BenchSettings(envs=("pendulum",), num_pairs=4, horizon=10, seeds=2, repeats=1,
+    # seeds=1: one seed per device, and no separate seeds-vs-one-seed sweep rows
+    settings = BenchSettings(envs=("pendulum",), num_pairs=4, horizon=10, seeds=1, repeats=1,
                              sections=("sweep",), devices=(8,))  # fmt: skip
     result = run_bench(settings, log=lambda _: None)
     rows = result["devices"]
@@ -134,7 +145,8 @@ def test_bench_measures_the_sweep_on_one_and_eight_devices():
         ("one run", 8),
     ]
     sweep_1, sweep_8, run_1, run_8 = rows
-    assert (sweep_1["lanes"], sweep_8["lanes"]) == (2, 16)  # seeds per device fixed
+    assert (sweep_1["lanes"], sweep_8["lanes"]) == (1, 8)  # seeds per device fixed
+    assert result["sweep"] == []
     assert sweep_8["scaling_efficiency"] == pytest.approx(
         sweep_8["train_env_steps_per_s"] / (8 * sweep_1["train_env_steps_per_s"])
     )
@@ -143,7 +155,7 @@ def test_bench_measures_the_sweep_on_one_and_eight_devices():
     )
     assert sweep_1["scaling_efficiency"] == run_1["scaling_efficiency"] == 1.0
     assert all(r["iteration_s"] > 0 and r["compile_s"] > 0 for r in rows)
-    assert sweep_8["same_bits_as_one_device"] is True  # blocks of 2 seeds on 1 and on 8 devices
+    assert sweep_8["same_bits_as_one_device"] is True  # blocks of 1 seed on 1 and on 8 devices
     assert run_1["params_max_abs_diff"] == 0.0 and 0.0 <= run_8["params_max_abs_diff"] < 1e-4
     assert result["local_devices"] == "cpu:cpu ×8"
     assert "one run" in format_tables(result)

@@ -30,7 +30,7 @@ class DeVineBatch(NamedTuple):
     offset: jax.Array  # [N, act]  ε, the perturbation (explorer data)
     branch_time: jax.Array  # [N]  t_i
     sample_weight: jax.Array  # [N]  1 (reference); N·γ^{t_i} (coverage, Theorem 3.1)
-    base_discounted_return: jax.Array  # [N]  η of the base trajectories
+    base_discounted_return: jax.Array  # [N]  η of the base trajectories (at payoff_discount)
     base_undiscounted_return: jax.Array  # [N]
     base_steps: jax.Array  # [N]  steps before done (reference: done_steps); 0 for a shared base
     # after its first pair, so the sum counts each base trajectory once
@@ -105,6 +105,7 @@ def sample(
             branch_time=branch_time,
             offset=offset,
             window=window,
+            payoff_discount=config.payoff_discount,
         )
 
     lanes = sharding.vmap_lanes(run, config.lane_devices)

@@ -127,11 +127,20 @@ def shard_lanes(batched_fn: Callable[..., Any], mesh: Mesh) -> Any:
     )
 
 
-def run_lanes(batched_fn: Callable[..., Any], mesh: Mesh, *args: Any) -> Any:
-    """`batched_fn(*args)` with its lanes split over `mesh`, padded as needed, padding dropped."""
+def run_lanes(
+    batched_fn: Callable[..., Any], mesh: Mesh, *args: Any, mark_padding: bool = False
+) -> Any:
+    """`batched_fn(*args)` with its lanes split over `mesh`, padded as needed, padding dropped.
+
+    With `mark_padding`, `batched_fn` gets one more (last) argument: a bool per lane, False on
+    the padding copies (e.g. to keep their host callbacks quiet).
+    """
     lanes = lane_count(args)
-    outputs = shard_lanes(batched_fn, mesh)(*pad_lanes(args, padded_size(lanes, mesh.size)))
-    return drop_padding(outputs, lanes)
+    size = padded_size(lanes, mesh.size)
+    padded = pad_lanes(args, size)
+    if mark_padding:
+        padded = (*padded, jnp.arange(size) < lanes)
+    return drop_padding(shard_lanes(batched_fn, mesh)(*padded), lanes)
 
 
 def vmap_lanes(fn: Callable[..., Any], devices: int) -> Callable[..., Any]:

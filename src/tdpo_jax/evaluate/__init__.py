@@ -1,0 +1,203 @@
+"""Evaluating a saved policy on an env (`python -m tdpo_jax.evaluate --env leg --policy F`).
+
+The score is the reference's headline metric, the normalised discounted payoff
+(1−γ)/(1−γ^T) · mean_i Σ_{t<T} γ^t r_t (REFERENCE_TDPO.md §8), over a fixed, seed-determined set
+of initial states: reset keys `jax.random.split(PRNGKey(seed), episodes)`, all episodes in one
+vmapped `rollout`. Optionally writes the numbers as JSON and plots one episode (the first key).
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+from brax.envs.base import Env
+
+from tdpo_jax.policy import Params, check_finite, load_policy
+from tdpo_jax.rollout import RolloutResult, record_trajectory, rollout
+
+
+def evaluate_policy(
+    env: Env,
+    params: Params,
+    key: jax.Array,
+    episodes: int,
+    horizon: int,
+    discount: float,
+) -> dict[str, float | int]:
+    """Greedy rollouts of μ_θ from `episodes` initial states; payoff and return statistics.
+
+    Args:
+      env: any Brax env with `reset`/`step` (not auto-reset).
+      params: policy parameters (`tdpo_jax.policy` layout).
+      key: the reset keys are `jax.random.split(key, episodes)`.
+      episodes: number of initial states N ≥ 1.
+      horizon: T, rollout length (static).
+      discount: γ.
+    Raises:
+      ValueError: `episodes` < 1, or a parameter is NaN or inf.
+    Returns:
+      `normalized_discounted_payoff` (mean over episodes of (1−γ)/(1−γ^T)·Σγ^t r_t) and
+      `undiscounted_return` (mean Σ r_t), each with `_std`, `_min`, `_max` over episodes, plus
+      `episodes`, `horizon`, `discount`.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be ≥ 1, got {episodes}")
+    check_finite(params)  # a NaN policy would score a plausible-looking number on some envs
+    keys = jax.random.split(key, episodes)
+    result = _batched_rollout(env, horizon, params, keys, discount)
+    # γ = 1 (an undiscounted average) is the limit (1−γ)/(1−γ^T) → 1/T.
+    scale = 1.0 / horizon if discount == 1.0 else (1.0 - discount) / (1.0 - discount**horizon)
+    per_episode = {
+        "normalized_discounted_payoff": scale * np.asarray(result.discounted_return, np.float64),
+        "undiscounted_return": np.asarray(result.undiscounted_return, np.float64),
+    }
+    stats: dict[str, float | int] = {}
+    for name, values in per_episode.items():
+        stats[name] = float(values.mean())
+        stats[f"{name}_std"] = float(values.std())
+        stats[f"{name}_min"] = float(values.min())
+        stats[f"{name}_max"] = float(values.max())
+    stats.update(episodes=episodes, horizon=horizon, discount=float(discount))
+    return stats
+
+
+def env_metric(env: Env) -> tuple[int | None, float | None]:
+    """(T, γ) of an env's own payoff metric, from its `tdpo_defaults` (None where it has none).
+
+    γ is `payoff_discount` where the env trains with another discount than it is scored with (the
+    stand-up pendulums train at 0.95 and are scored at Table 3's 0.99), else `discount`.
+    """
+    defaults = getattr(env, "tdpo_defaults", {})
+    return defaults.get("horizon"), defaults.get("payoff_discount", defaults.get("discount"))
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _batched_rollout(
+    env: Env, horizon: int, params: Params, keys: jax.Array, discount: jax.Array
+) -> RolloutResult:
+    # params and γ are traced, so evaluating another policy on the same env reuses the compile.
+    return jax.vmap(lambda k: rollout(env, params, k, horizon=horizon, discount=discount))(keys)
+
+
+def plot_episode(env: Env, params: Params, key: jax.Array, horizon: int, path: str | Path) -> Path:
+    """Plots one greedy episode from `env.reset(key)` as a PNG at `path`.
+
+    Envs whose metrics hold the leg's physics keys (`theta_hip`, …) get joint angles, torques,
+    heights and reward terms; any other env gets its observations, actions and reward.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    states, actions = jax.jit(lambda k: record_trajectory(env, params, k, horizon))(key)
+    metrics = {name: np.asarray(value) for name, value in states.metrics.items()}
+    rate = getattr(getattr(env, "config", None), "outer_rate", None)
+    time = np.arange(horizon) / rate if rate else np.arange(horizon)
+    reward, actions = np.asarray(states.reward), np.asarray(actions)
+    if "theta_hip" in metrics:
+        fig = _leg_figure(plt, time, metrics, actions, reward)
+    else:
+        fig = _generic_figure(plt, time, np.asarray(states.obs), actions, reward)
+    for ax in fig.axes:
+        ax.set_xlabel("time (s)" if rate else "step")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def _leg_figure(plt: Any, time: np.ndarray, m: dict, actions: np.ndarray, reward: np.ndarray):
+    fig, axes = plt.subplots(2, 2, figsize=(13, 7.5))
+    ax = axes[0, 0]
+    ax.plot(time, m["theta_hip"], label="θ hip")
+    ax.plot(time, m["theta_knee"], label="θ knee")
+    ax.set_ylabel("joint angle (rad)")
+    ax = axes[0, 1]
+    for j, joint in enumerate(("hip", "knee")):
+        line = ax.plot(time, m[f"torque_{joint}"], label=f"applied {joint}")[0]
+        ax.plot(time, actions[:, j], ls=":", color=line.get_color(), label=f"command {joint}")
+    ax.set_ylabel("torque (N·m)")
+    ax = axes[1, 0]
+    for site in ("hip", "knee", "foot"):
+        ax.plot(time, m[f"{site}_z"], label=f"{site} z")
+    ax.plot(time, m["foot_x"], ls="--", label="foot x")
+    ax.set_ylabel("position (m)")
+    ax = axes[1, 1]
+    ax.plot(time, reward, color="k", lw=1.5, label="reward")
+    for name in sorted(k for k in m if k.startswith("reward/")):
+        if np.any(m[name] != 0):
+            ax.plot(time, m[name], lw=0.8, label=name.removeprefix("reward/"))
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_ylabel("reward and its terms (symlog)")
+    for ax in axes.flat:
+        ax.legend(fontsize=7, loc="best")
+    return fig
+
+
+def _generic_figure(plt: Any, time: np.ndarray, obs: np.ndarray, actions, reward: np.ndarray):
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
+    for j in range(obs.shape[-1]):
+        axes[0].plot(time, obs[:, j], label=f"obs[{j}]")
+    axes[0].set_ylabel("observation")
+    for j in range(actions.shape[-1]):
+        axes[1].plot(time, actions[:, j], label=f"action[{j}]")
+    axes[1].set_ylabel("action")
+    axes[2].plot(time, reward)
+    axes[2].set_ylabel("reward")
+    for ax in axes[:2]:
+        ax.legend(fontsize=7)
+    return fig
+
+
+def check_policy_fits(params: Params, env: Env, env_name: str = "the env") -> None:
+    """Raises ValueError unless the policy maps the env's observation size to its action size."""
+    from tdpo_jax.policy import check_policy_fits as check_shapes
+
+    check_shapes(params, env.observation_size, env.action_size, env_name)
+
+
+def horizon_and_discount(
+    env: Env, horizon: int | None, discount: float | None, env_name: str = "the env"
+) -> tuple[int, float]:
+    """The given horizon and discount, else the env's own metric (`env_metric`); checked.
+
+    Raises:
+      ValueError: neither given nor in the env's defaults, or out of range.
+    """
+    metric_horizon, metric_discount = env_metric(env)
+    horizon = horizon or metric_horizon
+    discount = discount if discount is not None else metric_discount
+    if horizon is None or discount is None:
+        raise ValueError(f"{env_name} has no tdpo_defaults: pass --horizon and --discount")
+    if horizon < 1 or not 0.0 < discount <= 1.0:
+        raise ValueError(f"need horizon ≥ 1 and 0 < discount ≤ 1, got {horizon}, {discount}")
+    return horizon, discount
+
+
+def load_for_env(path: str | Path, env: Env, kind: str = "auto") -> tuple[Params, Env]:
+    """A saved policy's MLP and the env it acts in: ours as it is ('mlp'), or a baseline's with
+    its action squash/scale and observation normalisation wrapped around the env
+    ('transformed', `tdpo_jax.baselines.saved_policy`); 'auto' picks by the file's keys.
+
+    Raises:
+      ValueError: a baseline's file read as 'mlp', or an unknown kind.
+    """
+    from tdpo_jax.baselines import saved_policy
+
+    transformed = saved_policy.has_transform(path)
+    if kind == "auto":
+        kind = "transformed" if transformed else "mlp"
+    if kind == "mlp" and transformed:
+        raise ValueError(f"{path} is a baseline's policy: pass --policy-kind transformed")
+    if kind == "mlp":
+        return load_policy(path), env
+    if kind != "transformed":
+        raise ValueError(f"policy kind must be 'auto', 'mlp' or 'transformed', got {kind!r}")
+    params, transform = saved_policy.load_transformed_policy(path)
+    return params, saved_policy.PolicyTransformEnv(env, transform)
