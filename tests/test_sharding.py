@@ -1,6 +1,7 @@
 """sharding.py on one device, and the 8-device checks (tests/sharded_checks.py) in a subprocess."""
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -65,6 +66,29 @@ def test_sweep_cli_rejects_more_devices_than_there_are():
     )  # fmt: skip
     assert run.returncode == 2
     assert "devices=3 but this process has 1 local device(s)" in run.stderr
+
+
+@pytest.mark.parametrize(
+    "main, argv, message",
+    [
+        ("tdpo_jax.cli.train", ["--env", "pendulum", "--iterations", "1", "--lane-devices", "2"],
+         r"devices=2 but this process has 1 local device\(s\)"),
+        ("tdpo_jax.cli.hpo", ["--env", "pendulum", "--trials", "1", "--devices", "2"],
+         r"devices=2 but this process has 1 local device\(s\)"),
+        ("tdpo_jax.cli.bench", ["--envs", "pendulum", "--sections", "sweep", "--devices", "1", "2"],
+         r"--devices \[1, 2\]: valid counts are 1 … 1 \(local\)"),
+    ],
+)  # fmt: skip
+def test_train_hpo_and_bench_refuse_more_devices_than_there_are(main, argv, message, tmp_path,
+                                                                 monkeypatch, capsys):  # fmt: skip
+    import importlib
+
+    monkeypatch.chdir(tmp_path)  # nothing may be written, but if it were: not into the repo
+    with pytest.raises(SystemExit) as exit_:
+        importlib.import_module(main).main(argv)
+    assert exit_.value.code == 2
+    assert re.search(message, capsys.readouterr().err)
+    assert not any(tmp_path.rglob("*.json"))  # refused before a run dir or study was written
 
 
 @pytest.mark.slow
