@@ -130,6 +130,8 @@ def compare(args: CompareArgs) -> list[dict[str, Any]]:
         "env_options": list(args.env_option),
         "budget_env_steps": args.env_steps,
         "scoring": spec._asdict(),
+        # every method trains on the default device, on purpose: a like-for-like wall-time
+        # comparison (TDPO's seeds are not sharded here, as the baselines' runs are not)
         "device": jax.devices()[0].device_kind,
     }
     records = []
