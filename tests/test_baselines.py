@@ -245,3 +245,17 @@ def test_compare_scores_at_the_env_metric_not_the_tdpo_training_discount(name):
     spec = scoring_spec(env)
     assert (spec.horizon, spec.discount) == pytest.approx(env_metric(env))
     assert spec.discount == env.config.discount
+
+
+def test_compare_trains_tdpo_on_a_brax_task_at_its_scored_horizon_and_discount(tmp_path):
+    # A Brax task has no tdpo_defaults: TDPO must not fall back to the leg's T = 8000 (E7).
+    from tdpo_jax.compare import CompareArgs, run_method
+
+    env = Integrator()
+    spec = ScoringSpec(horizon=20, discount=0.95, episodes=8, seed=0)
+    args = CompareArgs(env="brax:integrator", seeds=1, env_steps=4_000, num_evals=1, out=tmp_path)
+    small = {"num_pairs": 8, "window": 2, "line_search": False}
+    (run,) = run_method("tdpo", env, args, spec, small)
+    assert (run.settings["horizon"], run.settings["discount"]) == pytest.approx((20, 0.95))
+    (run,) = run_method("tdpo", env, args, spec, {**small, "horizon": 10})
+    assert run.settings["horizon"] == 10  # an explicit tdpo.horizon still wins

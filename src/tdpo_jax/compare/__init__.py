@@ -36,7 +36,8 @@ class CompareArgs:
     """Train TDPO and baselines on one env at equal env-step budgets; score all alike."""
 
     env: str
-    """Registered env name, or brax:NAME for a Brax task (then pass --horizon and --discount)."""
+    """Registered env name, or brax:NAME for a Brax task (then pass --horizon and --discount:
+    TDPO trains at them too)."""
     methods: str = "tdpo,ppo,td3,trpo"
     """Comma-separated: tdpo, ppo (Brax), td3 (rejax), trpo (sb3-contrib), rejax_ppo."""
     seeds: int = 8
@@ -98,6 +99,11 @@ def run_method(method: str, env: Any, args: CompareArgs, spec: Any, options: dic
 
     seeds = list(range(args.seeds))
     settings = method_table.method_settings(method, args.env, options)
+    if method == "tdpo" and not hasattr(env, "tdpo_defaults"):
+        # A Brax task has no TDPO defaults of its own (for_env would give the leg's T = 8000,
+        # γ = 0.99975): TDPO trains on the horizon and discount it is scored at, as the
+        # baselines do, unless tdpo.horizon / tdpo.discount say otherwise.
+        settings = {"horizon": spec.horizon, "discount": spec.discount, **settings}
     if method in ("td3", "rejax_ppo"):
         from tdpo_jax.baselines.rejax_agents import train_rejax
 
