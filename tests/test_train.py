@@ -132,3 +132,15 @@ def test_shared_base_training_counts_its_rollouts(tmp_path):
     assert counter.to_int(state.env_steps) == 2 * steps_per_iteration(config, env.action_size)
     assert counter.to_int(state.counted_steps) == 2 * 4 * 10
     assert all(np.isfinite(row["normalized_payoff"]) for row in rows)
+
+
+def test_fit_under_x64_compiles_its_chunk_in_float64():
+    # fit compiles in a thread; jax.enable_x64 is thread-local, so the thread must inherit it
+    # (it once traced in float32 and the scan carry's dtypes clashed).
+    env = SmoothOscillator(horizon=10, fixed_init=False)
+    with jax.enable_x64(True):
+        config, hparams = for_env(env, **SMALL)
+        hparams = type(hparams)(*(jnp.asarray(h, jnp.float64) for h in hparams))
+        state, _ = fit(env, config, hparams, jax.random.PRNGKey(0), 2, log=lambda _: None)
+        assert all(x.dtype == jnp.float64 for x in jax.tree.leaves(state.params))
+        assert state.explorer.log_std.dtype == jnp.float64

@@ -76,16 +76,17 @@ class ChunkRunner:
     def _compiled(self, size: int, state: TrainState, hparams: HParams) -> Any:
         if size in self.compiled:
             return self.compiled[size]
-        key = (id(self.env), self.config, size, _signature((state, hparams)))
+        # jax's context-manager settings (`jax.enable_x64(True)`, a matmul precision) are
+        # thread-local: the compile thread below must trace under the caller's, not the defaults,
+        # and an executable compiled under other settings is another one.
+        x64 = bool(jax.config.jax_enable_x64)
+        precision = jax.config.jax_default_matmul_precision
+        key = (id(self.env), self.config, size, _signature((state, hparams)), x64, precision)
         if key in _EXECUTABLES:  # compiled by an earlier fit on the same env object
             self.compiled[size] = _EXECUTABLES[key][1]
             return self.compiled[size]
         start = time.perf_counter()
         result: dict[str, Any] = {}
-        # jax's context-manager settings (`jax.enable_x64(True)`, a matmul precision) are
-        # thread-local: the compile thread must trace under the caller's, not the defaults.
-        x64 = bool(jax.config.jax_enable_x64)
-        precision = jax.config.jax_default_matmul_precision
 
         def compile_chunk() -> None:
             try:
