@@ -37,6 +37,12 @@ stage() {
     # The equal-budget tier with TD3 at 5e5 env steps / seed (what TD3 fits on this CPU)
     eq500k_pendulum*) run "$1" --env "${1#eq500k_}" --methods tdpo,rejax_ppo,td3 --seeds 8 \
       --env-steps 500000 --num-evals 10 --option td3.num_envs=16 ;;
+    # E7 on a Brax task (MJX pipeline), TDPO as the paper ran it (no line search, fixed
+    # exploration; C.9-scaled for actions in [-1, 1]) against rejax PPO at 2e6 env steps / seed
+    e7_*) run "$1" --env "brax:${1#e7_}" --env-option backend=mjx --horizon 1000 --discount 0.99 \
+      --methods tdpo,rejax_ppo --seeds 8 --env-steps 2000000 --num-evals 10 --episodes 32 \
+      --option tdpo.line_search=False tdpo.adaptive_exploration=False tdpo.wasserstein_coef=100 \
+      tdpo.trust_region_radius=1000 tdpo.init_exploration_std=0.1 tdpo.num_pairs=64 ;;
     *) echo "unknown stage $1"; return 1 ;;
   esac
 }
