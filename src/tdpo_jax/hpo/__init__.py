@@ -22,8 +22,7 @@ import dataclasses
 import json
 import time
 from collections.abc import Callable
-from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import jax
 import numpy as np
@@ -31,6 +30,7 @@ from brax.envs.base import Env
 
 from tdpo_jax import counter, hpo_report, hpo_space, sharding
 from tdpo_jax.config import HParams, TDPOConfig, for_env
+from tdpo_jax.hpo_settings import SearchSettings
 from tdpo_jax.hpo_trial import Scoring, make_trial
 from tdpo_jax.sweep import stack_lanes
 
@@ -38,58 +38,6 @@ try:
     import optuna
 except ImportError as error:  # optuna is the [hpo] extra
     raise ImportError("tdpo_jax.hpo needs optuna: pip install 'tdpo-jax[hpo]'") from error
-
-Objective = Literal["final", "best_last_k"]
-
-RESUME_FIELDS = (
-    "env", "env_options", "iterations", "seeds", "objective", "last_k",
-    "eval_episodes", "eval_seed", "eval_discount", "fixed", "space", "x64",
-)  # fmt: skip
-"""Settings a resumed study must share; trials, batch, sampler seed and out_dir may change."""
-
-
-@dataclasses.dataclass(frozen=True)
-class SearchSettings:
-    """What a search trains and how it scores (RESUME_FIELDS must match on resume)."""
-
-    env: str
-    env_options: dict[str, Any]
-    iterations: int
-    seeds: int
-    objective: Objective
-    last_k: int  # scored iterations of 'best_last_k' (1 for 'final')
-    eval_episodes: int
-    eval_seed: int
-    eval_discount: float | None  # None: the env's discount
-    fixed: dict[str, Any]  # TDPO settings shared by every trial (--set)
-    space: tuple[str, ...]  # dimension specs; () is `hpo_space.default_space`
-    x64: bool
-    trials: int = 30
-    batch: int = 10
-    sampler_seed: int = 0
-    enqueue_defaults: bool = True
-    out_dir: Path = Path("runs/hpo")
-    devices: int | None = None  # local devices a batch's lanes are split over (None: all)
-
-    def signature(self) -> dict[str, Any]:
-        """The settings a resumed study must share (JSON-normalised)."""
-        return json.loads(json.dumps({k: getattr(self, k) for k in RESUME_FIELDS}, default=str))
-
-    def check(self) -> None:
-        """Raises ValueError naming the first count or option out of range."""
-        counts = {"trials": self.trials, "batch": self.batch, "seeds": self.seeds}
-        counts.update(iterations=self.iterations, eval_episodes=self.eval_episodes)
-        bad = {name: n for name, n in counts.items() if n < 1}
-        if bad:
-            raise ValueError(f"counts must be ≥ 1, got {bad}")
-        if self.objective not in ("final", "best_last_k"):
-            raise ValueError(f"objective {self.objective!r}; valid: 'final', 'best_last_k'")
-        if not 1 <= self.last_k <= self.iterations:
-            raise ValueError(f"last_k={self.last_k} must be in 1 … iterations={self.iterations}")
-        if self.objective == "final" and self.last_k != 1:
-            raise ValueError("last_k applies to objective 'best_last_k' only")
-        if self.eval_discount is not None and not 0.0 < self.eval_discount < 1.0:
-            raise ValueError(f"eval_discount={self.eval_discount}; valid: 0 < γ < 1")
 
 
 def dimensions(env: Env, settings: SearchSettings) -> list[hpo_space.Dimension]:
