@@ -66,6 +66,41 @@ class MethodRun:
         return path
 
 
+def vmapped_runs(
+    method: str,
+    seeds: list[int],
+    curve: list[tuple[int, np.ndarray, float]],
+    wall_time_s: float,
+    seed_params: Callable[[int], Params],
+    transform: PolicyTransform | None,
+    settings: dict[str, Any],
+) -> list[MethodRun]:
+    """One `MethodRun` per seed of a training vmapped over `seeds`.
+
+    Args:
+      curve: (env steps, [seeds] scores, wall seconds) after each evaluation, the first at 0.
+      seed_params: the final policy of the i-th seed, in our MLP layout.
+    """
+    steps, payoffs, walls = zip(*curve, strict=True)
+    return [
+        MethodRun(
+            method=method,
+            seed=seed,
+            env_steps=steps[-1],
+            final_payoff=float(payoffs[-1][i]),
+            curve_env_steps=list(steps),
+            curve_payoff=[float(p[i]) for p in payoffs],
+            curve_wall_s=list(walls),
+            wall_time_s=wall_time_s,
+            params=seed_params(i),
+            transform=transform,
+            settings=settings,
+            seeds_in_batch=len(seeds),
+        )  # fmt: skip
+        for i, seed in enumerate(seeds)
+    ]
+
+
 def _jsonable(value: Any) -> Any:
     if isinstance(value, np.generic | np.ndarray | jax.Array):
         return np.asarray(value).tolist()

@@ -21,7 +21,14 @@ import jax.numpy as jnp
 import numpy as np
 from brax.envs.base import Env
 
-from tdpo_jax.baselines.common import Log, MethodRun, layers_of, paper_init, params_from_layers
+from tdpo_jax.baselines.common import (
+    Log,
+    MethodRun,
+    layers_of,
+    paper_init,
+    params_from_layers,
+    vmapped_runs,
+)
 from tdpo_jax.baselines.saved_policy import PolicyTransformEnv, identity_transform
 from tdpo_jax.baselines.scoring import ScoringSpec, action_bound, make_scorer, transform_arrays
 from tdpo_jax.policy import Params
@@ -135,27 +142,12 @@ def train_rejax(
         curve.append((steps, np.asarray(scores(ts)), time.perf_counter() - start))
         log(f"{method} seeds {seeds}: {steps:.4g} steps, payoff {np.round(curve[-1][1], 4)}")
     wall = time.perf_counter() - start
-    steps, payoffs, walls = zip(*curve, strict=True)
-    runs = []
-    for i, seed in enumerate(seeds):
-        actor = jax.tree.map(lambda x, i=i: x[i], ts.actor_ts.params)
-        runs.append(
-            MethodRun(
-                method=method,
-                seed=seed,
-                env_steps=steps[-1],
-                final_payoff=float(payoffs[-1][i]),
-                curve_env_steps=list(steps),
-                curve_payoff=[float(p[i]) for p in payoffs],
-                curve_wall_s=list(walls),
-                wall_time_s=wall,
-                params=rejax_actor_to_mlp(method, actor),
-                transform=transform,
-                settings={"library": "rejax", **config},
-                seeds_in_batch=len(seeds),
-            )  # fmt: skip
-        )
-    return runs
+
+    def seed_params(i: int) -> Params:
+        return rejax_actor_to_mlp(method, jax.tree.map(lambda x: x[i], ts.actor_ts.params))
+
+    settings = {"library": "rejax", **config}
+    return vmapped_runs(method, seeds, curve, wall, seed_params, transform, settings)
 
 
 def _actor_mlp_traced(method: str, actor_params: Any) -> Params:

@@ -18,10 +18,11 @@ import numpy as np
 from brax.envs.base import Env
 
 from tdpo_jax import counter
-from tdpo_jax.baselines.common import Log, MethodRun
+from tdpo_jax.baselines.common import Log, MethodRun, vmapped_runs
 from tdpo_jax.baselines.scoring import ScoringSpec, make_scorer
 from tdpo_jax.config import HParams, for_env
 from tdpo_jax.iteration import init_train_state, steps_per_iteration
+from tdpo_jax.policy import Params
 from tdpo_jax.train import make_chunk
 
 
@@ -30,6 +31,11 @@ def train_tdpo(
     num_evals: int, log: Log,
 ) -> list[MethodRun]:  # fmt: skip
     """TDPO on all `seeds` at once for at most `env_steps` env steps each."""
+    if not hasattr(env, "tdpo_defaults"):
+        # A Brax task has no TDPO defaults of its own (for_env would give the leg's T = 8000,
+        # γ = 0.99975): TDPO trains on the horizon and discount it is scored at, as the
+        # baselines do, unless the settings name them.
+        settings = {"horizon": spec.horizon, "discount": spec.discount, **settings}
     config, hparams = for_env(env, **settings)
     per_iteration = steps_per_iteration(config, env.action_size)
     iterations = env_steps // per_iteration
@@ -58,23 +64,10 @@ def train_tdpo(
         curve.append((steps, np.asarray(scores(state.params)), time.perf_counter() - start))
         log(f"tdpo seeds {seeds}: {steps:.4g} steps, payoff {np.round(curve[-1][1], 4)}")
     wall = time.perf_counter() - start
-    steps, payoffs, walls = zip(*curve, strict=True)
     record = {"library": "tdpo_jax", "iterations": int(iterations), **config.__dict__}
     record.update({k: float(v) for k, v in hparams._asdict().items()})
-    return [
-        MethodRun(
-            method="tdpo",
-            seed=seed,
-            env_steps=steps[-1],
-            final_payoff=float(payoffs[-1][i]),
-            curve_env_steps=list(steps),
-            curve_payoff=[float(p[i]) for p in payoffs],
-            curve_wall_s=list(walls),
-            wall_time_s=wall,
-            params=jax.tree.map(lambda x, i=i: x[i], state.params),
-            transform=None,
-            settings=record,
-            seeds_in_batch=len(seeds),
-        )  # fmt: skip
-        for i, seed in enumerate(seeds)
-    ]
+
+    def seed_params(i: int) -> Params:
+        return jax.tree.map(lambda x: x[i], state.params)
+
+    return vmapped_runs("tdpo", seeds, curve, wall, seed_params, None, record)

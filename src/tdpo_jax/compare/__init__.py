@@ -99,11 +99,6 @@ def run_method(method: str, env: Any, args: CompareArgs, spec: Any, options: dic
 
     seeds = list(range(args.seeds))
     settings = method_table.method_settings(method, args.env, options)
-    if method == "tdpo" and not hasattr(env, "tdpo_defaults"):
-        # A Brax task has no TDPO defaults of its own (for_env would give the leg's T = 8000,
-        # γ = 0.99975): TDPO trains on the horizon and discount it is scored at, as the
-        # baselines do, unless tdpo.horizon / tdpo.discount say otherwise.
-        settings = {"horizon": spec.horizon, "discount": spec.discount, **settings}
     if method in ("td3", "rejax_ppo"):
         from tdpo_jax.baselines.rejax_agents import train_rejax
 
