@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import dataclasses
 import typing
-from typing import Any
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 from tdpo_jax.fields import check_value
 
@@ -51,3 +52,27 @@ def scaled_tdpo_defaults(action_scale: float, reward_scale: float) -> dict[str, 
         "trust_region_radius": 1000.0 * action_scale,
         "init_exploration_std": 0.1 * action_scale,
     }
+
+
+class LaneModel(NamedTuple):
+    """An env in lane form, for the fused rollout kernel (`tdpo_jax.rollout_kernel`).
+
+    The kernel holds a block of lanes (episodes) in registers and steps them all at once, so the
+    env's state there is a pytree whose every leaf is a [B] vector of one scalar per lane (a
+    small vector of the Brax state becomes a tuple of such leaves): the Pallas Triton backend
+    computes only on power-of-2 shapes and has no small-vector concatenation or gather. Envs
+    that provide `lane_model()` run in the kernel; the others keep the `lax.scan` rollout.
+
+    Fields:
+      to_lanes: one lane's reset `State` → the lane state, a pytree of [] arrays (vmapped over
+        the lanes outside the kernel; integer and boolean leaves keep their dtype).
+      step: (lane state, action: tuple of act [B] arrays, inner time t [] int32, tables) →
+        (lane state, observation: tuple of obs [B] arrays, reward [B], done [B]); the same
+        transition as the env's `step`, written on [B] leaves with elementwise ops only.
+      tables: constant arrays that `step` indexes with per-lane integer vectors (`table[i, j]`:
+        inside the kernel a Pallas ref, outside a jax.Array: the same expression serves both).
+    """
+
+    to_lanes: Callable[[Any], Any]
+    step: Callable[[Any, tuple, Any, tuple], tuple[Any, tuple, Any, Any]]
+    tables: tuple = ()

@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State
 
+from tdpo_jax.envs.base import LaneModel
 from tdpo_jax.envs.pendulum_defaults import (
     STAND_UP_REWARD_GAP,
     pendulum_tdpo_defaults,
@@ -182,26 +183,48 @@ class Pendulum(PendulumFamily):
 
     def step(self, state: State, action: jax.Array) -> State:
         """One control step; `action` is [1] N·m (the command, before delay and clipping)."""
-        cfg = self._config
         physics: PendulumState = state.pipeline_state
         dtype = physics.theta.dtype
         command = jnp.reshape(jnp.asarray(action, dtype), ())
-        commanded, queue = _delay(physics.command_queue, command)
-        torque = clip_torque(commanded, cfg)
-        cost = angle_normalize(physics.theta) ** 2 + 0.1 * physics.theta_dot**2 + 0.001 * torque**2
-        theta, theta_dot = euler_step(physics.theta, physics.theta_dot, torque, cfg)
-        step = physics.step + 1
-        last = step >= cfg.episode_length
-        reward, held = self._pay(physics.held_reward, -cost, step, last)
-        new_physics = PendulumState(theta, theta_dot, step, queue, held)
+        lanes = physics._replace(command_queue=tuple(physics.command_queue))
+        lanes, reward, done, (cost, torque) = self._advance(lanes, command)
+        queue = jnp.stack(lanes.command_queue) if lanes.command_queue else physics.command_queue
         metrics = {"stand_up_reward": -cost, "applied_torque": torque}
         return state.replace(
-            pipeline_state=new_physics,
-            obs=observe(theta, theta_dot),
+            pipeline_state=lanes._replace(command_queue=queue),
+            obs=observe(lanes.theta, lanes.theta_dot),
             reward=reward,
-            done=last.astype(dtype),
+            done=done.astype(dtype),
             metrics=metrics,
         )
+
+    def _advance(self, s: PendulumState, command: jax.Array) -> tuple:
+        """The transition on scalars, or on [B] lanes (the command queue a tuple of d values):
+        (state, reward, done, (cost, applied torque))."""
+        cfg = self._config
+        commanded, queue = (command, ()) if not s.command_queue else (
+            s.command_queue[0], (*s.command_queue[1:], command))  # fmt: skip
+        torque = clip_torque(commanded, cfg)
+        cost = angle_normalize(s.theta) ** 2 + 0.1 * s.theta_dot**2 + 0.001 * torque**2
+        theta, theta_dot = euler_step(s.theta, s.theta_dot, torque, cfg)
+        step = s.step + 1
+        last = step >= cfg.episode_length
+        reward, held = self._pay(s.held_reward, -cost, step, last)
+        return PendulumState(theta, theta_dot, step, queue, held), reward, last, (cost, torque)
+
+    def lane_model(self) -> LaneModel:
+        """The transition in lane form, for `rollout="kernel"` (`tdpo_jax.rollout_kernel`)."""
+
+        def to_lanes(state: State) -> PendulumState:
+            physics = state.pipeline_state
+            return physics._replace(command_queue=tuple(physics.command_queue))
+
+        def step(lanes: PendulumState, action: tuple, t, tables) -> tuple:
+            lanes, reward, done, _ = self._advance(lanes, action[0])
+            obs = (jnp.cos(lanes.theta), jnp.sin(lanes.theta), lanes.theta_dot)
+            return lanes, obs, reward, done
+
+        return LaneModel(to_lanes, step)
 
     def _pay(
         self, held: jax.Array, reward: jax.Array, step: jax.Array, last: jax.Array
@@ -228,9 +251,3 @@ class Pendulum(PendulumFamily):
         """(β, α) = (torque limit, STAND_UP_REWARD_GAP); see the class docstring."""
         return self._config.max_torque, STAND_UP_REWARD_GAP
 
-
-def _delay(queue: jax.Array, command: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Pushes `command` into the FIFO `queue` [d] and pops the command issued d steps ago."""
-    if queue.shape[0] == 0:
-        return command, queue
-    return queue[0], jnp.concatenate([queue[1:], command[None]])
