@@ -55,6 +55,7 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State
 
+from tdpo_jax.envs import leg_lanes
 from tdpo_jax.envs.base import scaled_tdpo_defaults
 from tdpo_jax.envs.leg_config import LegConfig
 from tdpo_jax.envs.leg_delay import delay_line, push
@@ -135,6 +136,11 @@ class Leg(Env):
     @property
     def observation_size(self) -> int:
         return 4
+
+    def lane_model(self):
+        """The transition in lane form for `rollout="kernel"` (envs/leg_lanes.py); None with MJX
+        physics."""
+        return leg_lanes.lane_model(self)
 
     @property
     def action_size(self) -> int:

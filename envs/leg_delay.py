@@ -9,6 +9,8 @@ through.
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 
@@ -38,3 +40,20 @@ def push(buffer: jax.Array, value: jax.Array, fill: jax.Array | bool = False) ->
     buffer = jnp.where(fill, jnp.broadcast_to(value, buffer.shape), buffer)
     buffer = jnp.concatenate([buffer[1:], value[None]], axis=0)
     return buffer, buffer[0]
+
+
+def push_lanes(buffer: tuple, value: tuple, fill: Any = False) -> tuple:
+    """`push` on a delay line held as a tuple of D + 1 slots, each a tuple of entries (scalars
+    or [B] lane vectors), for the rollout kernel: (new buffer, delayed value)."""
+    if fill is not False:
+        buffer = tuple(
+            tuple(jnp.where(fill, v, old) for v, old in zip(value, slot, strict=True))
+            for slot in buffer
+        )
+    buffer = (*buffer[1:], tuple(value))
+    return buffer, buffer[0]
+
+
+def lanes_of(buffer: jax.Array) -> tuple:
+    """A [D + 1, S] delay line as `push_lanes` holds it."""
+    return tuple(tuple(slot) for slot in buffer)

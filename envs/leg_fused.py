@@ -125,7 +125,7 @@ def _contact_rows(fm: FusedModel, kin: Kinematics, qvel: tuple) -> tuple[list[Ro
             aref = jnp.where(active, -damping * dot3(j, qvel) - stiffness * imp * dist, 0.0)
             rows.append(Row(j, aref, weight * d, 0.0))
         dists.append(dist)
-    return rows, jnp.stack(dists)
+    return rows, tuple(dists)
 
 
 def _friction_rows(fm: FusedModel, qvel: tuple) -> list[Row]:
@@ -159,8 +159,8 @@ class Forward(NamedTuple):
     mass: tuple  # M, upper storage
     qfrc: tuple  # qfrc_smooth + qfrc_constraint
     kinematics: Kinematics
-    contact_dist: jax.Array  # [2]
-    contact_force_z: jax.Array  # [2]
+    contact_dist: tuple  # (knee end, foot end)
+    contact_force_z: tuple  # (knee end, foot end)
 
 
 def forward(
@@ -188,27 +188,49 @@ def forward(
     # every contact row's force lies along the normal (world z): the pyramid's normal force is
     # the sum of its edges' (support.contact_force, _decode_pyramid)
     edges = forces[len(rows) - len(contact_rows) :]
-    force_z = jnp.stack([edges[0] + edges[1] + edges[2], edges[3] + edges[4] + edges[5]])
+    force_z = (edges[0] + edges[1] + edges[2], edges[3] + edges[4] + edges[5])
     return Forward(qacc, mass, qfrc, kin, dists, force_z)
+
+
+class LaneStep(NamedTuple):
+    """One step on lanes: the new state and what the forward pass at the old one derived."""
+
+    qpos: tuple  # (hip height, θ_hip, θ_knee) of s_{k+1}
+    qvel: tuple
+    qacc: tuple  # the solve's acceleration at s_k
+    kinematics: Kinematics  # of s_k
+    contact_dist: tuple  # of s_k
+    contact_force_z: tuple  # of the solve at s_k
+
+
+def step_lanes(fm: FusedModel, qpos: tuple, qvel: tuple, qacc: tuple, ctrl: tuple,
+               iterations: int, loop: str = "unrolled") -> LaneStep:  # fmt: skip
+    """mj_step on scalars or [B] lanes (3-tuples): the forward pass at (qpos, qvel), then Euler
+    with implicit joint damping. `step` is this on arrays; the rollout kernel calls it on lanes."""
+    f = forward(fm, qpos, qvel, ctrl, qacc, iterations, loop)
+    h = fm.timestep
+    m00, m01, m02, m11, m12, m22 = f.mass
+    damped = (m00 + h * fm.damping[0], m01, m02, m11 + h * fm.damping[1], m12,
+              m22 + h * fm.damping[2])  # fmt: skip
+    accel = cholesky_solve(damped, f.qfrc)
+    new_qvel = tuple(v + h * a for v, a in zip(qvel, accel, strict=True))
+    new_qpos = tuple(q + h * v for q, v in zip(qpos, new_qvel, strict=True))
+    return LaneStep(new_qpos, new_qvel, f.qacc, f.kinematics, f.contact_dist, f.contact_force_z)
 
 
 def step(fm: FusedModel, data: FusedData, ctrl: jax.Array, iterations: int,
          loop: str = "unrolled") -> FusedData:  # fmt: skip
     """mj_step: the forward pass at data's state, then Euler with implicit joint damping."""
-    f = forward(fm, data.qpos, data.qvel, ctrl, data.qacc, iterations, loop)
-    h = fm.timestep
-    m00, m01, m02, m11, m12, m22 = f.mass
-    damped = (m00 + h * fm.damping[0], m01, m02, m11 + h * fm.damping[1], m12,
-              m22 + h * fm.damping[2])  # fmt: skip
-    qvel = data.qvel + h * jnp.stack(cholesky_solve(damped, f.qfrc))
+    s = step_lanes(fm, tuple(data.qpos), tuple(data.qvel), tuple(data.qacc), tuple(ctrl),
+                   iterations, loop)  # fmt: skip
     return FusedData(
-        qpos=data.qpos + h * qvel,
-        qvel=qvel,
-        qacc=jnp.stack(f.qacc),
-        site_xz=f.kinematics.site_xz(),
-        contact_dist=f.contact_dist,
-        contact_force_z=f.contact_force_z,
-        time=data.time + h,
+        qpos=jnp.stack(s.qpos),
+        qvel=jnp.stack(s.qvel),
+        qacc=jnp.stack(s.qacc),
+        site_xz=s.kinematics.site_xz(),
+        contact_dist=jnp.stack(s.contact_dist),
+        contact_force_z=jnp.stack(s.contact_force_z),
+        time=data.time + fm.timestep,
     )
 
 
@@ -218,15 +240,20 @@ def init_data(fm: FusedModel, qpos: jax.Array, qvel: jax.Array, iterations: int,
     does with `mjx.forward` on fresh data)."""
     zeros = jnp.zeros_like(qpos)
     f = forward(fm, qpos, qvel, zeros[:2], zeros, iterations, loop)
-    return FusedData(qpos, qvel, jnp.stack(f.qacc), f.kinematics.site_xz(), f.contact_dist,
-                     f.contact_force_z, jnp.zeros((), qpos.dtype))  # fmt: skip
+    return FusedData(qpos, qvel, jnp.stack(f.qacc), f.kinematics.site_xz(),
+                     jnp.stack(f.contact_dist), jnp.stack(f.contact_force_z),
+                     jnp.zeros((), qpos.dtype))  # fmt: skip
 
 
 def refresh_positions(fm: FusedModel, data: FusedData) -> FusedData:
     """Kinematics and contact distances of data's qpos; forces unchanged (mj_step1 after a step)."""
     kin = kinematics(fm, data.qpos)
-    dists = jnp.stack([end_z - fm.capsule_radius for _, end_z in kin.ends])
-    return data._replace(site_xz=kin.site_xz(), contact_dist=dists)
+    return data._replace(site_xz=kin.site_xz(), contact_dist=jnp.stack(end_distances(fm, kin)))
+
+
+def end_distances(fm: FusedModel, kin: Kinematics) -> tuple:
+    """Signed heights above the ground of the capsule's (knee end, foot end)."""
+    return tuple(end_z - fm.capsule_radius for _, end_z in kin.ends)
 
 
 def resolve_loop(loop: str) -> str:

@@ -20,6 +20,7 @@ that the products skip.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -214,15 +215,23 @@ def solve(problem: Problem, qacc_warmstart: tuple, iterations: int, loop: str) -
         raise ValueError(f"loop must be 'scan', 'while' or 'unrolled', got {loop!r}")
 
     def body(carry: tuple) -> tuple:
-        count, a, zones, _ = carry
-        a = newton_iteration(problem, a)
-        new_zones = _zones(problem, a)
-        same = jnp.all(jnp.stack([z == n for z, n in zip(zones, new_zones, strict=True)]))
-        return count + 1, a, new_zones, same
+        count, a, zones, converged = carry
+        new_a = newton_iteration(problem, a)
+        new_zones = _zones(problem, new_a)
+        changes = [z == n for z, n in zip(zones, new_zones, strict=True)]
+        same = functools.reduce(jnp.logical_and, changes)
+        # On [B] lanes (the rollout kernel) a converged lane keeps its answer while the others
+        # iterate, exactly what vmap does with a batched while_loop's per-lane predicate.
+        a = tuple(jnp.where(converged, old, new) for old, new in zip(a, new_a, strict=True))
+        zones = tuple(jnp.where(converged, old, new) for old, new in zip(zones, new_zones,
+                                                                         strict=True))  # fmt: skip
+        return count + 1, a, zones, converged | same
 
     def more(carry: tuple) -> jax.Array:
         count, _, _, converged = carry
-        return (count < iterations) & ~converged
+        # min over int32, not jnp.all: Pallas' Triton backend has no boolean reduction
+        return (count < iterations) & (jnp.min(converged.astype(jnp.int32)) == 0)
 
-    start = (jnp.zeros((), jnp.int32), qacc, _zones(problem, qacc), jnp.zeros((), bool))
+    start = (jnp.zeros((), jnp.int32), qacc, _zones(problem, qacc),
+             jnp.zeros_like(qacc[0], dtype=bool))  # fmt: skip
     return jax.lax.while_loop(more, body, start)[1]

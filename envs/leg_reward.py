@@ -63,32 +63,38 @@ def constraint_violated(inputs: RewardInputs, config: LegConfig) -> jax.Array:
     )
 
 
-def dense_reward(inputs: RewardInputs, config: LegConfig) -> jax.Array:
-    """The TDPO reward: −100 on a constraint violation and NOTHING else; otherwise
+def _squared_norm(values) -> jax.Array:
+    first, second = values
+    return first * first + second * second
 
+
+def dense_reward(inputs: RewardInputs, config: LegConfig) -> tuple:
+    """The TDPO reward: −100 on a constraint violation and NOTHING else; otherwise
     r = −c_s‖τ − τ_old‖² − 1000·foot_x² − 100·((hip_z − foot_z) − h)² − 1e-4‖τ‖² − 0.1‖ω̃‖²
     with c_s = torque_smoothness_coeff (2000) and h = posture_height (0.1).
 
+    Written on scalars (a [2] or [4] field may be an array or a tuple), so it serves one lane
+    and a block of [B] lanes in the rollout kernel alike.
+
     Returns:
-      [7] (total, torque_smoothness, foot_x, posture, torque, velocity, penalty).
+      7 entries (total, torque_smoothness, foot_x, posture, torque, velocity, penalty).
     """
-    omega = inputs.obs[2:]
-    terms = jnp.stack(
-        [
-            -config.torque_smoothness_coeff * jnp.sum((inputs.torque - inputs.torque_old) ** 2),
-            -1000.0 * inputs.foot_x**2,
-            -100.0 * ((inputs.hip_z - inputs.foot_z) - config.posture_height) ** 2,
-            -1e-4 * jnp.sum(inputs.torque**2),
-            -0.1 * jnp.sum(omega**2),
-        ]
+    _, _, omega_hip, omega_knee = inputs.obs
+    torque_change = [t - old for t, old in zip(inputs.torque, inputs.torque_old, strict=True)]
+    terms = (
+        -config.torque_smoothness_coeff * _squared_norm(torque_change),
+        -1000.0 * inputs.foot_x**2,
+        -100.0 * ((inputs.hip_z - inputs.foot_z) - config.posture_height) ** 2,
+        -1e-4 * _squared_norm(inputs.torque),
+        -0.1 * _squared_norm((omega_hip, omega_knee)),
     )
     violated = constraint_violated(inputs, config)
-    terms = jnp.where(violated, 0.0, terms)
-    penalty = jnp.where(violated, -config.constraint_penalty, 0.0)
-    return _with_total(jnp.concatenate([terms, penalty[None]]))
+    terms = tuple(jnp.where(violated, 0.0, term) for term in terms)
+    penalty = jnp.where(violated, -config.constraint_penalty, jnp.zeros_like(terms[0]))
+    return _with_total((*terms, penalty))
 
 
-def simplified_reward(inputs: RewardInputs, config: LegConfig) -> jax.Array:
+def simplified_reward(inputs: RewardInputs, config: LegConfig) -> tuple:
     """The paper's R_posture … R_knee-height reward (C++ form: posture errors are not wrapped).
 
     R_posture = −|θ_h + π/4| − |θ_k + π/2|; R_velocity = −0.08(|ω̃_h| + |ω̃_k|);
@@ -97,29 +103,33 @@ def simplified_reward(inputs: RewardInputs, config: LegConfig) -> jax.Array:
     R_knee_height = −15|knee_z − 0.1|. No constraint penalties (`penalty` is 0 unless unstable).
 
     Returns:
-      [8] (total, posture, velocity, foot_x, ground_force, foot_height, knee_height, penalty).
+      8 entries (total, posture, velocity, foot_x, ground_force, foot_height, knee_height,
+      penalty), on scalars like `dense_reward`.
     """
     theta_hip, theta_knee, omega_hip, omega_knee = inputs.obs
     touched = inputs.touched
-    terms = jnp.stack(
-        [
-            -jnp.abs(theta_hip + math.pi / 4) - jnp.abs(theta_knee + math.pi / 2),
-            -0.08 * (jnp.abs(omega_hip) + jnp.abs(omega_knee)),
-            jnp.where(inputs.knee_z < 0.2, -10.0 * jnp.abs(inputs.foot_x), 0.0),
-            jnp.where(touched, 0.5 * jnp.minimum(inputs.foot_force_z - 7.6, 0.0), 0.0),
-            jnp.where(touched, -10.0 * jnp.abs(inputs.foot_z), 0.0),
-            jnp.where(touched, -15.0 * jnp.abs(inputs.knee_z - 0.1), 0.0),
-            jnp.zeros_like(theta_hip),
-        ]
+    terms = (
+        -jnp.abs(theta_hip + math.pi / 4) - jnp.abs(theta_knee + math.pi / 2),
+        -0.08 * (jnp.abs(omega_hip) + jnp.abs(omega_knee)),
+        jnp.where(inputs.knee_z < 0.2, -10.0 * jnp.abs(inputs.foot_x), 0.0),
+        jnp.where(touched, 0.5 * jnp.minimum(inputs.foot_force_z - 7.6, 0.0), 0.0),
+        jnp.where(touched, -10.0 * jnp.abs(inputs.foot_z), 0.0),
+        jnp.where(touched, -15.0 * jnp.abs(inputs.knee_z - 0.1), 0.0),
+        jnp.zeros_like(theta_hip),
     )
     return _with_total(terms)
 
 
-def reward_vector(inputs: RewardInputs, config: LegConfig) -> jax.Array:
-    """The configured reward's (total, terms…) vector."""
+def reward_entries(inputs: RewardInputs, config: LegConfig) -> tuple:
+    """The configured reward's (total, terms…), one scalar (or [B] lane vector) each."""
     if config.reward == "dense":
         return dense_reward(inputs, config)
     return simplified_reward(inputs, config)
+
+
+def reward_vector(inputs: RewardInputs, config: LegConfig) -> jax.Array:
+    """The configured reward's (total, terms…) vector."""
+    return jnp.stack(reward_entries(inputs, config))
 
 
 def unstable_reward(config: LegConfig, dtype: jnp.dtype) -> jax.Array:
@@ -128,5 +138,14 @@ def unstable_reward(config: LegConfig, dtype: jnp.dtype) -> jax.Array:
     return vector.at[0].set(-config.constraint_penalty).at[-1].set(-config.constraint_penalty)
 
 
-def _with_total(terms: jax.Array) -> jax.Array:
-    return jnp.concatenate([jnp.sum(terms)[None], terms])
+def unstable_entries(config: LegConfig, like: jax.Array) -> tuple:
+    """`unstable_reward` as entries shaped like `like` (one lane, or [B] lanes)."""
+    zero, penalty = jnp.zeros_like(like), jnp.full_like(like, -config.constraint_penalty)
+    return (penalty, *(zero for _ in reward_terms(config)[:-1]), penalty)
+
+
+def _with_total(terms: tuple) -> tuple:
+    total = terms[0]
+    for term in terms[1:]:
+        total = total + term
+    return (total, *terms)

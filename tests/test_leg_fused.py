@@ -76,7 +76,7 @@ def compared():
         def ours(qpos, qvel, ctrl, warm):
             loop = leg_fused.resolve_loop(config.fused_loop)
             f = leg_fused.forward(fm, qpos, qvel, ctrl, warm, config.fused_iterations, loop)
-            return jnp.stack(f.qacc), f.contact_force_z, f.contact_dist
+            return jnp.stack(f.qacc), jnp.stack(f.contact_force_z), jnp.stack(f.contact_dist)
 
         states = random_states(0)
         args = [jnp.asarray(states[k]) for k in ("qpos", "qvel", "ctrl", "warm")]

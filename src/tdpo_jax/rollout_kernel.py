@@ -199,7 +199,9 @@ def rollouts(
             since = tuple(t - time for time in times)
             in_window = tuple((s >= 0) & (s < window) for s in since)
             mean = _policy(policy, obs)
-            action = tuple(m + jnp.where(in_window[0], o, 0.0) for m, o in zip(mean, offset))
+            action = tuple(
+                m + jnp.where(in_window[0], o, 0.0) for m, o in zip(mean, offset, strict=True)
+            )
             state, next_obs, reward, done = model.step(state, action, t, table_refs)
             reward = alive * reward
             t_float = t.astype(dtype)
