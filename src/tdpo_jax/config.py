@@ -21,6 +21,7 @@ import numpy as np
 from tdpo_jax.fields import check_dataclass, check_ranges, check_value
 
 PerturbationMode = Literal["reference", "coverage"]
+RolloutMethod = Literal["scan", "kernel"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +64,13 @@ class TDPOConfig:
     """γ of the logged normalised payoff: the env's own metric when it trains with another γ
     (e.g. the stand-up pendulums train at 0.95 and are scored at 0.99). None: `discount`. Not a
     training setting; static because it is the env's constant."""
+    rollout: RolloutMethod = "scan"
+    """How the DeVine and line-search rollouts run: 'scan', a vmapped `lax.scan` over time (any
+    Brax env, any device); 'kernel', one Pallas kernel that keeps all T steps on the device
+    (`rollout_kernel`: envs with a lane model, i.e. the leg with fused physics and the stand-up
+    pendulums; Triton on a GPU, interpreted through XLA on a CPU, where it is no faster)."""
+    rollout_block: int = 32
+    """Lanes per program of the rollout kernel (a power of 2, ≥ 16); rollout='kernel' only."""
     lane_devices: int = 1
     """Local devices one run's DeVine and line-search rollouts are split over
     (`sharding.vmap_lanes`; 1: one device). The reductions stay exact sums, added in another
@@ -151,7 +159,14 @@ def validate_config(config: TDPOConfig) -> None:
         ),
         "line_search_num_coefs": (lambda v: v >= 2, "≥ 2 (the smallest set is {1, 0})"),
         "line_search_states": (lambda v: v >= 1, "≥ 1"),
-        "lane_devices": (lambda v: v >= 1, "≥ 1 local devices"),
+        "rollout_block": (
+            lambda v: v >= 16 and v & (v - 1) == 0,
+            "a power of 2 ≥ 16 (lanes per program of the rollout kernel)",
+        ),
+        "lane_devices": (
+            lambda v: v >= 1 and (v == 1 or config.rollout == "scan"),
+            "≥ 1 local devices, and 1 with rollout='kernel' (its lanes are not split yet)",
+        ),
     }
     check_ranges(config, ranges)
 

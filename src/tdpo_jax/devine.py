@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import Env
 
-from tdpo_jax import sharding
+from tdpo_jax import rollout_kernel, sharding
 from tdpo_jax.config import HParams, TDPOConfig
 from tdpo_jax.policy import Params
 from tdpo_jax.rollout import rollout
@@ -108,7 +108,18 @@ def sample(
             payoff_discount=config.payoff_discount,
         )
 
-    lanes = sharding.vmap_lanes(run, config.lane_devices)
+    if config.rollout == "kernel":
+        lanes = rollout_kernel.lane_rollout_fn(
+            env,
+            params,
+            horizon=config.horizon,
+            discount=hparams.discount,
+            window=window,
+            payoff_discount=config.payoff_discount,
+            block=config.rollout_block,
+        )
+    else:
+        lanes = sharding.vmap_lanes(run, config.lane_devices)
     return _paired_batch(lanes, base_keys, times, offsets, weights, config.branches_per_base)
 
 

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 from brax.envs.base import Env
 from jax.flatten_util import ravel_pytree
 
-from tdpo_jax import counter, devine, explorer, guard, metric
+from tdpo_jax import counter, devine, explorer, guard, metric, rollout_kernel
 from tdpo_jax.cg import CGInfo, conjugate_gradient
 from tdpo_jax.config import HParams, TDPOConfig
 from tdpo_jax.counter import Counter64
@@ -115,6 +115,11 @@ def make_iteration(
     env: Env, config: TDPOConfig
 ) -> Callable[[TrainState, HParams], tuple[TrainState, IterationMetrics]]:
     """Returns the pure `iteration(state, hparams) -> (state, metrics)`."""
+    if config.rollout == "kernel" and not rollout_kernel.supports(env):
+        raise ValueError(
+            f"rollout='kernel' needs an env with a lane model (the leg with fused physics, the "
+            f"stand-up pendulums); {type(env).__name__} has none: use rollout='scan'"
+        )
     increment = steps_per_iteration(config, env.action_size)
 
     def iteration(state: TrainState, hparams: HParams) -> tuple[TrainState, IterationMetrics]:

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 from brax.envs.base import Env
 from jax.flatten_util import ravel_pytree
 
-from tdpo_jax import sharding
+from tdpo_jax import rollout_kernel, sharding
 from tdpo_jax.config import HParams, TDPOConfig
 from tdpo_jax.policy import Params
 from tdpo_jax.rollout import rollout
@@ -68,6 +68,15 @@ def line_search(
         return result.discounted_return
 
     def score_states(coef: jax.Array) -> jax.Array:  # [S], lanes over config.lane_devices
+        if config.rollout == "kernel":  # one kernel per coefficient (vmap adds it to the grid)
+            candidate = unravel(flat + coef * step_scale * direction)
+            greedy = jnp.zeros((state_keys.shape[0], env.action_size), flat.dtype)
+            times = jnp.zeros((state_keys.shape[0], 1), jnp.int32)
+            result = rollout_kernel.rollouts(
+                env, candidate, state_keys, times, greedy, horizon=config.horizon,
+                discount=hparams.discount, window=0, block=config.rollout_block,
+            )  # fmt: skip
+            return result.discounted_return
         return sharding.vmap_lanes(lambda k: score(coef, k), config.lane_devices)(state_keys)
 
     payoffs = jax.vmap(score_states)(coefs)
