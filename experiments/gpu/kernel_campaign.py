@@ -61,8 +61,16 @@ def policy_for(env, scale: float = 1.0):
 def scan_fn(env, params, horizon, window):
     def run(keys, times, offsets):
         return jax.vmap(
-            lambda k, t, o: rollout(env, params, k, horizon=horizon, discount=0.999,
-                                    branch_time=t, offset=o, window=window)  # fmt: skip
+            lambda k, t, o: rollout(
+                env,
+                params,
+                k,
+                horizon=horizon,
+                discount=0.999,
+                branch_time=t,
+                offset=o,
+                window=window,
+            )  # fmt: skip
         )(keys, times, offsets)
 
     return jax.jit(run)
@@ -89,8 +97,12 @@ def main() -> None:
     parser.add_argument("--sections", nargs="+", default=["compile", "raw", "iteration", "seeds"])
     parser.add_argument("--envs", nargs="+", default=["pendulum", "leg"])
     parser.add_argument("--lanes", nargs="+", type=int, default=[504, 4096])
-    parser.add_argument("--variants", nargs="+", default=["32x4", "16x2", "32x1", "64x4"],
-                        help="kernel block x warps (0 warps: Triton's default)")
+    parser.add_argument(
+        "--variants",
+        nargs="+",
+        default=["32x4", "16x2", "32x1", "64x4"],
+        help="kernel block x warps (0 warps: Triton's default)",
+    )
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -164,12 +176,17 @@ def main() -> None:
             cfg, hp = for_env(env, **overrides)
             iteration = make_iteration(env, cfg)
             states = jax.vmap(lambda k: init_train_state(env, cfg, k, hp))(
-                jax.random.split(jax.random.PRNGKey(1), seeds))
+                jax.random.split(jax.random.PRNGKey(1), seeds)
+            )
             many = jax.jit(jax.vmap(iteration, in_axes=(0, None)))
             _, first, run = timed(many, states, hp)
             one_s = results.get(f"iteration_{name}", {}).get("kernel_iteration_s")
-            entry = {"seeds": seeds, "compile_s": first - run, "iteration_s": run,
-                     "env_steps_per_s": seeds * steps_per_iteration(cfg, env.action_size) / run}
+            entry = {
+                "seeds": seeds,
+                "compile_s": first - run,
+                "iteration_s": run,
+                "env_steps_per_s": seeds * steps_per_iteration(cfg, env.action_size) / run,
+            }
             if one_s:
                 entry["ratio_to_one_seed"] = seeds * one_s / run
             save(f"seeds_{name}", entry)

@@ -188,10 +188,14 @@ def rollouts(
             zero,  # undiscounted return
             tuple(zero for _ in range(num_branches)),
             jnp.zeros((block,), jnp.int32),  # steps
-            tuple(tuple(tuple(zero for _ in range(obs_size)) for _ in range(window))
-                  for _ in range(num_branches)),  # fmt: skip
-            tuple(tuple(tuple(zero for _ in range(action_size)) for _ in range(window))
-                  for _ in range(num_branches)),  # fmt: skip
+            tuple(
+                tuple(tuple(zero for _ in range(obs_size)) for _ in range(window))
+                for _ in range(num_branches)
+            ),  # fmt: skip
+            tuple(
+                tuple(tuple(zero for _ in range(action_size)) for _ in range(window))
+                for _ in range(num_branches)
+            ),  # fmt: skip
         )
 
         def body(t, carry):
@@ -210,9 +214,7 @@ def rollouts(
                 for b, s in zip(branch, since, strict=True)
             )
             w_obs = tuple(_record(w, s, obs, window) for w, s in zip(w_obs, since, strict=True))
-            w_act = tuple(
-                _record(w, s, action, window) for w, s in zip(w_act, since, strict=True)
-            )
+            w_act = tuple(_record(w, s, action, window) for w, s in zip(w_act, since, strict=True))
             return (
                 state,
                 next_obs,

@@ -1,0 +1,188 @@
+"""The rollout kernel (interpreted through XLA on the CPU) against its oracle, the vmapped scan.
+
+Float64 checks the semantics (the same transition, the same sums, the same window records: equal
+to rounding); float32 over full-length episodes checks what training sees. The leg is chaotic
+over 8000 steps, so there the kernel's float32 distance to the scan is bounded by the scan's own
+float32-vs-float64 distance (two float32 programs that sum in different orders drift apart the
+way either drifts from the exact answer).
+"""
+
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from tdpo_jax import envs, for_env, init_train_state, make_iteration, rollout_kernel
+from tdpo_jax.policy import init_policy, load_policy
+from tdpo_jax.rollout import rollout
+
+AGENTS = Path(__file__).resolve().parents[1] / "experiments" / "reference_agents"
+
+
+def _acting_policy(env, dtype, gain: float):
+    params = init_policy(jax.random.PRNGKey(1), env.observation_size, env.action_size, dtype=dtype)
+    out = sorted(params, key=lambda name: int(name[2:].split("_")[0]))[-1]
+    params[out]["weight"] = params[out]["weight"] * gain  # μ ≈ 0 at init would hide the policy
+    return params
+
+
+def _batch(env, lanes, horizon, window, branches=1):
+    keys = jax.random.split(jax.random.PRNGKey(0), lanes)
+    times = jax.random.randint(jax.random.PRNGKey(2), (lanes, branches), 0, horizon - window + 1)
+    offsets = 0.5 * jax.random.normal(jax.random.PRNGKey(3), (lanes, env.action_size))
+    return keys, times, offsets
+
+
+def _both(env, params, keys, times, offsets, horizon, window, discount=0.99, payoff=None):
+    def scan_one(k, t, o):
+        t = t if t.shape[0] > 1 else t[0]
+        return rollout(env, params, k, horizon=horizon, discount=discount, branch_time=t,
+                       offset=o, window=window, payoff_discount=payoff)  # fmt: skip
+
+    with jax.default_matmul_precision("highest"):
+        scan = jax.jit(jax.vmap(scan_one))(keys, times, offsets)
+        kernel = jax.jit(
+            lambda k, t, o: rollout_kernel.rollouts(
+                env, params, k, t, o, horizon=horizon, discount=discount, window=window,
+                payoff_discount=payoff, block=16,
+            )
+        )(keys, times, offsets)  # fmt: skip
+    if times.shape[1] == 1:  # the scan's single-branch fields have no K axis
+        kernel = kernel._replace(
+            branch_return=kernel.branch_return[:, 0],
+            window_obs=kernel.window_obs[:, 0],
+            window_actions=kernel.window_actions[:, 0],
+        )
+    return scan, kernel
+
+
+def _relative(a, b) -> float:
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(a)), 1e-30))
+
+
+def _assert_close(scan, kernel, tol):
+    for field in ("discounted_return", "undiscounted_return", "branch_return", "window_obs",
+                  "window_actions"):  # fmt: skip
+        assert _relative(getattr(scan, field), getattr(kernel, field)) <= tol, field
+    np.testing.assert_array_equal(scan.steps, kernel.steps)
+
+
+@pytest.mark.parametrize(
+    "name", ["pendulum", "pendulum_delay_3", "pendulum_nonlocal_20", "pendulum_5x"]
+)
+def test_pendulum_kernel_equals_scan_in_float64(name):
+    with jax.enable_x64(True):
+        env = envs.make(name)
+        horizon = for_env(env)[0].horizon
+        params = _acting_policy(env, jnp.float64, 300.0)
+        batch = _batch(env, 20, horizon, 4)
+        scan, kernel = _both(env, params, *batch, horizon, 4, payoff=0.98)
+        _assert_close(scan, kernel, 1e-11)
+
+
+def test_pendulum_kernel_shared_bases_and_float32_full_length():
+    env = envs.make("pendulum_delay_2")
+    horizon = for_env(env)[0].horizon
+    params = _acting_policy(env, jnp.float32, 300.0)
+    scan, kernel = _both(env, params, *_batch(env, 24, horizon, 3, branches=3), horizon, 3)
+    _assert_close(scan, kernel, 1e-5)
+    assert kernel.branch_return.shape == (24, 3) and kernel.window_obs.shape == (24, 3, 3, 3)
+
+
+@pytest.mark.parametrize("name", ["leg", "leg_simplified", "leg_100hz_easy", "leg_100hz_easy_nc"])
+def test_leg_kernel_equals_scan_in_float64(name):
+    with jax.enable_x64(True):
+        env = envs.make(name)
+        horizon = 300 if name.startswith("leg_100hz") is False else 40
+        params = _acting_policy(env, jnp.float64, 3000.0)
+        scan, kernel = _both(env, params, *_batch(env, 16, horizon, 10), horizon, 10, 0.999)
+        _assert_close(scan, kernel, 1e-9)
+
+
+@pytest.mark.slow
+def test_leg_kernel_full_episode_in_float32_drifts_no_more_than_float32_itself():
+    env = envs.make("leg")
+    horizon = env.tdpo_defaults["horizon"]
+    params = _acting_policy(env, jnp.float32, 3000.0)
+    batch = _batch(env, 16, horizon, 10)
+    scan, kernel = _both(env, params, *batch, horizon, 10, 0.99975)
+    with jax.enable_x64(True):
+        params64 = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), params)
+        scan64, _ = _both(envs.make("leg"), params64, *batch, horizon, 10, 0.99975)
+    for field in ("discounted_return", "branch_return"):
+        own = _relative(getattr(scan64, field), getattr(scan, field))
+        ours = _relative(getattr(scan, field), getattr(kernel, field))
+        assert ours <= max(1e-5, 10 * own), (field, ours, own)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("agent", ["leg_4khz_step39997440000", "leg_4khz_step80640000"])
+def test_reference_agents_score_the_same_in_the_kernel(agent):
+    env = envs.make("leg")
+    horizon = env.tdpo_defaults["horizon"]
+    params = load_policy(AGENTS / f"{agent}.npz", jnp.float32)
+    keys = jax.random.split(jax.random.PRNGKey(0), 8)
+    greedy = (jnp.zeros((8, 1), jnp.int32), jnp.zeros((8, env.action_size)))
+    scan, kernel = _both(env, params, keys, *greedy, horizon, 0, env.tdpo_defaults["discount"])
+    assert _relative(np.mean(scan.discounted_return), np.mean(kernel.discounted_return)) <= 1e-4
+
+
+def _update(env, method, x64, start=None, **overrides):
+    """Δθ of two iterations from `start` (default: the seed-0 initial state) and the metrics."""
+    with jax.enable_x64(x64):
+        config, hparams = for_env(env, horizon=200, num_pairs=16, line_search_states=4,
+                                  rollout=method, rollout_block=16, **overrides)  # fmt: skip
+        if start is None:
+            start = init_train_state(env, config, jax.random.PRNGKey(0), hparams)
+        else:  # the same float32 start, widened
+            start = jax.tree.map(
+                lambda x: x.astype(jnp.float64) if x.dtype == jnp.float32 else x, start
+            )
+        iteration = jax.jit(make_iteration(env, config))
+        state, _ = iteration(start, hparams)
+        state, metrics = iteration(state, hparams)
+        flat = [jnp.ravel(n - o) for n, o in zip(jax.tree.leaves(state.params),
+                                                  jax.tree.leaves(start.params))]  # fmt: skip
+        return np.asarray(jnp.concatenate(flat), np.float64), metrics, start
+
+
+# the leg's 200-step line search rejects every step at the start: take α_max to see an update
+@pytest.mark.parametrize("name, overrides", [("pendulum", {}), ("leg", {"line_search": False})])
+def test_an_iteration_with_the_kernel_gives_the_scans_update(name, overrides):
+    """The parameter update Δθ of two iterations agrees as a vector. CG stops at a residual
+    tolerance, so rounding-level differences in the batch move its last digits: in float64 the
+    two agree to 1e-6; in float32 the kernel is as close to the scan as the scan is to its own
+    float64 run."""
+    env = envs.make(name)
+    scan, scan_metrics, start = _update(env, "scan", False, **overrides)
+    kernel, kernel_metrics, _ = _update(env, "kernel", False, **overrides)
+    scan64, _, _ = _update(env, "scan", True, start, **overrides)
+    kernel64, _, _ = _update(env, "kernel", True, start, **overrides)
+
+    def distance(a, b):
+        return np.linalg.norm(a - b) / np.linalg.norm(a)
+
+    assert np.linalg.norm(scan) > 0
+    assert distance(scan64, kernel64) <= 1e-6
+    assert distance(scan, kernel) <= max(1e-5, 3 * distance(scan64, scan))
+    assert _relative(scan_metrics.normalized_payoff, kernel_metrics.normalized_payoff) <= 1e-5
+
+
+def test_kernel_refuses_what_it_cannot_run():
+    nlr = envs.make("pendulum_nlr_v1")
+    config, _ = for_env(nlr, rollout="kernel")
+    with pytest.raises(ValueError, match="lane model"):
+        make_iteration(nlr, config)
+    with pytest.raises(ValueError, match="lane model"):
+        make_iteration(
+            envs.make("leg", physics="mjx"), for_env(envs.make("leg"), rollout="kernel")[0]
+        )
+    with pytest.raises(ValueError, match="rollout_block"):
+        for_env(envs.make("pendulum"), rollout="kernel", rollout_block=24)
+    with pytest.raises(ValueError, match="lane_devices"):
+        for_env(envs.make("pendulum"), rollout="kernel", lane_devices=2)
+    with pytest.raises(ValueError, match="rollout"):
+        for_env(envs.make("pendulum"), rollout="fast")
