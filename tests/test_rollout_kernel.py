@@ -121,13 +121,21 @@ def test_leg_kernel_full_episode_in_float32_drifts_no_more_than_float32_itself()
 @pytest.mark.slow
 @pytest.mark.parametrize("agent", ["leg_4khz_step39997440000", "leg_4khz_step80640000"])
 def test_reference_agents_score_the_same_in_the_kernel(agent):
-    env = envs.make("leg")
-    horizon = env.tdpo_defaults["horizon"]
-    params = load_policy(AGENTS / f"{agent}.npz", jnp.float32)
+    """Within 1e-4 relative, or for the early agent (77 % of its steps hit a constraint, and
+    rounding moves which ones) within the scan's own float32-vs-float64 distance."""
+    horizon, discount = envs.make("leg").tdpo_defaults["horizon"], 0.99975
     keys = jax.random.split(jax.random.PRNGKey(0), 8)
-    greedy = (jnp.zeros((8, 1), jnp.int32), jnp.zeros((8, env.action_size)))
-    scan, kernel = _both(env, params, keys, *greedy, horizon, 0, env.tdpo_defaults["discount"])
-    assert _relative(np.mean(scan.discounted_return), np.mean(kernel.discounted_return)) <= 1e-4
+    greedy = (jnp.zeros((8, 1), jnp.int32), jnp.zeros((8, 2)))
+    payoffs = {}
+    for x64 in (False, True):
+        with jax.enable_x64(x64):
+            dtype = jnp.float64 if x64 else jnp.float32
+            params = load_policy(AGENTS / f"{agent}.npz", dtype)
+            scan, kernel = _both(envs.make("leg"), params, keys, *greedy, horizon, 0, discount)
+            payoffs[x64] = (np.mean(scan.discounted_return), np.mean(kernel.discounted_return))
+    own = _relative(payoffs[True][0], payoffs[False][0])
+    assert _relative(payoffs[False][0], payoffs[False][1]) <= max(1e-4, 3 * own)
+    assert _relative(payoffs[True][0], payoffs[True][1]) <= 1e-9
 
 
 def _update(env, method, x64, start=None, **overrides):
@@ -144,8 +152,8 @@ def _update(env, method, x64, start=None, **overrides):
         iteration = jax.jit(make_iteration(env, config))
         state, _ = iteration(start, hparams)
         state, metrics = iteration(state, hparams)
-        flat = [jnp.ravel(n - o) for n, o in zip(jax.tree.leaves(state.params),
-                                                  jax.tree.leaves(start.params))]  # fmt: skip
+        pairs = zip(jax.tree.leaves(state.params), jax.tree.leaves(start.params), strict=True)
+        flat = [jnp.ravel(new - old) for new, old in pairs]
         return np.asarray(jnp.concatenate(flat), np.float64), metrics, start
 
 
