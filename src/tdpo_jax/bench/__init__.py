@@ -29,7 +29,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from tdpo_jax import devine, envs, explorer
+from tdpo_jax import devine, envs, explorer, rollout_kernel
 from tdpo_jax.brax_compat import ensure_device_put_replicated
 from tdpo_jax.config import for_env, parse_env_options
 from tdpo_jax.iteration import (
@@ -123,6 +123,38 @@ def raw_env(
         "compile_s": compile_s,
         "env_steps_per_s": lanes * steps / run_s,
         "step_latency_us": 1e6 * run_s / steps,
+    }
+
+
+def raw_kernel(
+    env_name: str, overrides: dict, lanes: int, steps: int, repeats: int, settle_steps: int = 0
+) -> dict:
+    """`raw_env` by the rollout kernel: greedy rollouts of settle + steps steps from reset; the
+    latency is the time beyond a settle-only rollout's, per step (the kernel always starts at
+    reset, so the settle steps are timed and subtracted)."""
+    env = envs.make(env_name, **overrides)
+    config, hparams = for_env(env)
+    params = init_train_state(env, config, jax.random.PRNGKey(0), hparams).params
+    keys = jax.random.split(jax.random.PRNGKey(1), lanes)
+    times = jnp.zeros((lanes, 1), jnp.int32)
+    greedy = jnp.zeros((lanes, env.action_size))
+
+    def run(horizon: int):
+        fn = jax.jit(lambda k: rollout_kernel.rollouts(
+            env, params, k, times, greedy, horizon=horizon, discount=0.99, window=0
+        ).discounted_return)  # fmt: skip
+        return timed(fn, keys, repeats=repeats)
+
+    compile_s, run_s = run(settle_steps + steps)
+    settle_s = run(settle_steps)[1] if settle_steps else 0.0
+    return {
+        "env": env_name,
+        "lanes": lanes,
+        "steps": steps,
+        "settle_steps": settle_steps,
+        "compile_s": compile_s,
+        "env_steps_per_s": lanes * steps / (run_s - settle_s),
+        "step_latency_us": 1e6 * (run_s - settle_s) / steps,
     }
 
 
@@ -264,6 +296,10 @@ class BenchSettings:
     """Timed repeats after the warm-up call; the median is reported."""
     ppo_lanes: int = 1024
     """Parallel envs of the Brax PPO measurement."""
+    rollouts: tuple[str, ...] = ("scan", "kernel")
+    """Rollout implementations (TDPOConfig.rollout) the raw, tdpo and sweep sections compare;
+    'kernel' runs only where the env has a lane model (the leg's fused physics, the stand-up
+    pendulums). On a CPU the kernel is interpreted through XLA: its times there mean little."""
     sections: tuple[str, ...] = ("raw", "tdpo", "sweep", "ppo")
     """What to measure per env, in this order: raw env ceilings, TDPO phases, seeds vmapped,
     Brax PPO (the ratio to raw needs 'raw' before 'tdpo')."""
@@ -298,6 +334,8 @@ def validate_settings(settings: BenchSettings) -> None:
     local = jax.local_device_count()
     if any(not 1 <= count <= local for count in settings.devices):
         problems.append(f"--devices {list(settings.devices)}: valid counts are 1 … {local} (local)")
+    if not settings.rollouts or set(settings.rollouts) - {"scan", "kernel"}:
+        problems.append(f"--rollouts takes scan and/or kernel, got {list(settings.rollouts)}")
     sections = [s for s in settings.sections if s not in ("raw", "tdpo", "sweep", "ppo")]
     if sections or not settings.sections:
         problems.append(
@@ -386,37 +424,40 @@ def _measure_env(
 
     def measure_raw() -> None:
         for solver, solver_overrides in solvers.items():
-            for n in sorted({*settings.lanes, sampling_lanes}):
-                row = raw_env(
-                    name,
-                    solver_overrides,
-                    n,
-                    settings.raw_steps,
-                    settings.repeats,
-                    settings.raw_settle_steps,
-                )
-                result["raw"].append({**row, "solver": solver})
-                log(
-                    f"raw {name} [{solver}] {n} lanes: {row['env_steps_per_s']:.3g} steps/s, "
-                    f"{row['step_latency_us']:.1f} µs/step"
-                )
-                save(result)
+            for rollout, raw in (("scan", raw_env), ("kernel", raw_kernel)):
+                if not _runs(rollout, name, solver_overrides, settings):
+                    continue
+                for n in sorted({*settings.lanes, sampling_lanes}):
+                    row = raw(name, solver_overrides, n, settings.raw_steps, settings.repeats,
+                              settings.raw_settle_steps)  # fmt: skip
+                    result["raw"].append({**row, "solver": solver, "rollout": rollout})
+                    log(
+                        f"raw {name} [{solver}, {rollout}] {n} lanes: "
+                        f"{row['env_steps_per_s']:.3g} steps/s, "
+                        f"{row['step_latency_us']:.1f} µs/step"
+                    )
+                    save(result)
 
     def measure_tdpo(label: str, overrides: dict[str, Any]) -> None:
-        phases = tdpo_phases(name, overrides, tdpo, settings.repeats)
-        log(f"tdpo {name} [{label}]: iteration {phases['iteration_s']:.3g} s")
-        ceiling = next(
-            (r["env_steps_per_s"] for r in result["raw"]
-             if (r["env"], r["solver"], r["lanes"]) == (name, label, sampling_lanes)),
-            float("nan"),
-        )  # fmt: skip
-        phases.update(
-            solver=label,
-            raw_env_steps_per_s=ceiling,
-            ratio_to_raw=phases["train_env_steps_per_s"] / ceiling,
-        )
-        result["tdpo"].append(phases)
-        save(result)
+        for rollout in settings.rollouts:
+            if not _runs(rollout, name, overrides, settings):
+                continue
+            phases = tdpo_phases(name, overrides, {**tdpo, "rollout": rollout}, settings.repeats)
+            log(f"tdpo {name} [{label}, {rollout}]: iteration {phases['iteration_s']:.3g} s")
+            ceiling = next(
+                (r["env_steps_per_s"] for r in result["raw"]
+                 if (r["env"], r["solver"], r["lanes"], r["rollout"])
+                 == (name, label, sampling_lanes, rollout)),
+                float("nan"),
+            )  # fmt: skip
+            phases.update(
+                solver=label,
+                rollout=rollout,
+                raw_env_steps_per_s=ceiling,
+                ratio_to_raw=phases["train_env_steps_per_s"] / ceiling,
+            )
+            result["tdpo"].append(phases)
+            save(result)
 
     def measure_sweep(label: str, overrides: dict[str, Any]) -> None:
         if settings.devices:
@@ -469,14 +510,23 @@ def _measure_env(
         measure[section]()
 
 
+def _runs(rollout: str, name: str, overrides: dict[str, Any], settings: BenchSettings) -> bool:
+    """Whether the bench measures `rollout` for env `name` with these env overrides."""
+    if rollout not in settings.rollouts:
+        return False
+    return rollout == "scan" or rollout_kernel.supports(envs.make(name, **overrides))
+
+
 def format_tables(result: dict[str, Any]) -> str:
     """The bench result as plain-text tables."""
     lines = [f"device {result['device']} (local: {result['local_devices']}), jax {result['jax']}"]
     lines += ["", "raw env"]
-    lines.append(f"{'env':<18}{'solver':>8}{'lanes':>8}{'steps/s':>12}{'µs/step':>10}")
+    lines.append(
+        f"{'env':<18}{'solver':>8}{'rollout':>8}{'lanes':>8}{'steps/s':>12}{'µs/step':>10}"
+    )
     for r in result["raw"]:
         lines.append(
-            f"{r['env']:<18}{r['solver']:>8}{r['lanes']:>8}"
+            f"{r['env']:<18}{r['solver']:>8}{r.get('rollout', 'scan'):>8}{r['lanes']:>8}"
             f"{r['env_steps_per_s']:>12.4g}{r['step_latency_us']:>10.1f}"
         )
     lines += [
@@ -486,9 +536,11 @@ def format_tables(result: dict[str, Any]) -> str:
     cols = {"sampling_s": "sampling", "surrogate_cg_s": "grad+CG", "line_search_s": "line srch",
             "explorer_s": "explorer", "iteration_s": "iteration", "iteration_compile_s": "compile",
             "train_env_steps_per_s": "steps/s", "ratio_to_raw": "/raw"}  # fmt: skip
-    lines.append(f"{'env':<18}{'solver':>8}" + "".join(f"{c:>11}" for c in cols.values()))
+    head = f"{'env':<18}{'solver':>8}{'rollout':>8}"
+    lines.append(head + "".join(f"{c:>11}" for c in cols.values()))
     for r in result["tdpo"]:
-        lines.append(f"{r['env']:<18}{r['solver']:>8}" + "".join(f"{r[c]:>11.4g}" for c in cols))
+        label = f"{r['env']:<18}{r['solver']:>8}{r.get('rollout', 'scan'):>8}"
+        lines.append(label + "".join(f"{r[c]:>11.4g}" for c in cols))
     if result["sweep"]:
         lines += ["", "seeds vmapped in one iteration"]
         for r in result["sweep"]:
