@@ -14,8 +14,10 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from brax.envs.base import State
 
+from tdpo_jax.envs.base import LaneModel
 from tdpo_jax.envs.pendulum import PendulumFamily
 from tdpo_jax.envs.pendulum_dynamics import clip_torque, euler_step, observe, uniform_initial_state
 
@@ -228,3 +230,68 @@ class NLRPendulum(PendulumFamily):
     def tdpo_scales(self) -> tuple[float, float]:
         """(β, α) = (`swing_torque`, `null_reward_gap`); see the class docstring."""
         return swing_torque(self._config), null_reward_gap(self._config)
+
+    def lane_model(self) -> LaneModel:
+        """The transition in lane form, for `rollout="kernel"`: the signal's DFT bins are
+        accumulated as the episode runs (X_k += s_t·e^{−2πikt/n}, the twiddles read from a table),
+        since the kernel cannot keep the whole signal or run an FFT; the terminal reward is
+        `nlr_reward_terms`' formula on those bins (equal to the FFT's to rounding)."""
+        cfg = self._config
+        n = cfg.episode_length + 1
+        bins = n // 2 + 1
+        angles = 2.0 * np.pi * np.outer(np.arange(n), np.arange(bins)) / n  # [n, bins]
+        twiddles = (jnp.asarray(np.cos(angles)), jnp.asarray(np.sin(angles)))
+
+        def to_lanes(state: State) -> NLRLanes:  # a reset state: s_0 is the only sample yet
+            physics = state.pipeline_state
+            first = physics.signal[0]  # X_k = s_0·e^0 for every k
+            return NLRLanes(physics.theta, physics.theta_dot, physics.step,
+                            tuple(first for _ in range(bins)),
+                            tuple(jnp.zeros_like(first) for _ in range(bins)))  # fmt: skip
+
+        def step(lanes: NLRLanes, action: tuple, t, tables) -> tuple:
+            cos_table, sin_table = tables
+            torque = clip_torque(action[0], cfg)
+            theta, theta_dot = euler_step(lanes.theta, lanes.theta_dot, torque, cfg)
+            step_count = lanes.step + 1
+            sample = theta - jnp.pi
+            row = jnp.minimum(step_count, n - 1)  # past the end the sample is dropped (step)
+            kept = jnp.where(step_count < n, sample, 0.0)
+            real = tuple(r + kept * cos_table[row, k] for k, r in enumerate(lanes.real))
+            imag = tuple(i - kept * sin_table[row, k] for k, i in enumerate(lanes.imag))
+            last = step_count == cfg.episode_length
+            total = _reward_from_bins(real, imag, n, cfg)
+            reward = jnp.where(last, self._reward_scale * total, 0.0)
+            obs = (jnp.cos(theta), jnp.sin(theta), theta_dot)
+            done = step_count >= cfg.episode_length
+            return NLRLanes(theta, theta_dot, step_count, real, imag), obs, reward, done
+
+        return LaneModel(to_lanes, step, twiddles)
+
+
+class NLRLanes(NamedTuple):
+    """The NLR pendulum's lane state: the physics and the signal's running DFT bins."""
+
+    theta: jax.Array
+    theta_dot: jax.Array
+    step: jax.Array
+    real: tuple  # Re X_k, k = 0..n//2
+    imag: tuple  # Im X_k
+
+
+def _reward_from_bins(real: tuple, imag: tuple, n: int, config: NLRPendulumConfig):
+    """R_freq + R_offset + R_amp of `nlr_reward_terms` from the DFT bins X_k (per-bin scalars)."""
+    f_des = 1.0 / config.T_des
+    power = [2.0 * (r * r + i * i) for r, i in zip(real[1:], imag[1:], strict=True)]
+    total_ac, outside = power[0], None
+    for p in power[1:]:
+        total_ac = total_ac + p
+    for k, p in enumerate(power, start=1):
+        frequency = k / (n * config.dt)
+        if frequency <= f_des or frequency >= 1.2 * f_des:  # a static mask: freqs are constants
+            outside = p if outside is None else outside + p
+    share_outside = (0.0 * total_ac if outside is None else outside) / (total_ac + 1e-6)
+    mean = real[0] / n
+    ratio = (jnp.sqrt(total_ac) / n) / config.amplitude_std_target
+    amp_penalty = jnp.clip(ratio - 1.0, 0.0, 10.0) + 1e-8 * jnp.clip(1.0 - ratio, 0.0, 1.0)
+    return -0.1 * share_outside - jnp.abs(mean - config.theta_offset) / jnp.pi - amp_penalty

@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from smooth_env import SmoothOscillator
 
 from tdpo_jax import envs, for_env, init_train_state, make_iteration, rollout_kernel
 from tdpo_jax.policy import init_policy, load_policy
@@ -71,7 +72,8 @@ def _assert_close(scan, kernel, tol):
 
 
 @pytest.mark.parametrize(
-    "name", ["pendulum", "pendulum_delay_3", "pendulum_nonlocal_20", "pendulum_5x"]
+    "name",
+    ["pendulum", "pendulum_delay_3", "pendulum_nonlocal_20", "pendulum_5x", "pendulum_nlr_v1"],
 )
 def test_pendulum_kernel_equals_scan_in_float64(name):
     with jax.enable_x64(True):
@@ -180,10 +182,10 @@ def test_an_iteration_with_the_kernel_gives_the_scans_update(name, overrides):
 
 
 def test_kernel_refuses_what_it_cannot_run():
-    nlr = envs.make("pendulum_nlr_v1")
-    config, _ = for_env(nlr, rollout="kernel")
+    toy = SmoothOscillator()
+    config, _ = for_env(toy, rollout="kernel")
     with pytest.raises(ValueError, match="lane model"):
-        make_iteration(nlr, config)
+        make_iteration(toy, config)
     with pytest.raises(ValueError, match="lane model"):
         make_iteration(
             envs.make("leg", physics="mjx"), for_env(envs.make("leg"), rollout="kernel")[0]

@@ -67,8 +67,8 @@ class TDPOConfig:
     rollout: RolloutMethod = "scan"
     """How the DeVine and line-search rollouts run: 'scan', a vmapped `lax.scan` over time (any
     Brax env, any device); 'kernel', one Pallas kernel that keeps all T steps on the device
-    (`rollout_kernel`: envs with a lane model, i.e. the leg with fused physics and the stand-up
-    pendulums; Triton on a GPU, interpreted through XLA on a CPU, where it is no faster)."""
+    (`rollout_kernel`: envs with a lane model, i.e. the leg with fused physics and the pendulum
+    family; Triton on a GPU, interpreted through XLA on a CPU, where it is no faster)."""
     rollout_block: int = 32
     """Lanes per program of the rollout kernel (a power of 2, ≥ 16); rollout='kernel' only."""
     lane_devices: int = 1

@@ -117,8 +117,8 @@ def make_iteration(
     """Returns the pure `iteration(state, hparams) -> (state, metrics)`."""
     if config.rollout == "kernel" and not rollout_kernel.supports(env):
         raise ValueError(
-            f"rollout='kernel' needs an env with a lane model (the leg with fused physics, the "
-            f"stand-up pendulums); {type(env).__name__} has none: use rollout='scan'"
+            f"rollout='kernel' needs an env with a lane model (the leg with fused physics and the "
+            f"pendulums have one); {type(env).__name__} has none: use rollout='scan'"
         )
     increment = steps_per_iteration(config, env.action_size)
 

@@ -123,7 +123,7 @@ def rollouts(
     model = env.lane_model() if callable(getattr(env, "lane_model", None)) else None
     if model is None:
         raise ValueError(
-            f"rollout='kernel' needs an env with a lane model (the leg and the stand-up "
+            f"rollout='kernel' needs an env with a lane model (the leg with fused physics and the "
             f"pendulums have one); {type(env).__name__} has none: use rollout='scan'"
         )
     if block < MIN_DOT or block & (block - 1):

@@ -298,7 +298,7 @@ class BenchSettings:
     """Parallel envs of the Brax PPO measurement."""
     rollouts: tuple[str, ...] = ("scan", "kernel")
     """Rollout implementations (TDPOConfig.rollout) the raw, tdpo and sweep sections compare;
-    'kernel' runs only where the env has a lane model (the leg's fused physics, the stand-up
+    'kernel' runs only where the env has a lane model (the leg's fused physics, the
     pendulums). On a CPU the kernel is interpreted through XLA: its times there mean little."""
     sections: tuple[str, ...] = ("raw", "tdpo", "sweep", "ppo")
     """What to measure per env, in this order: raw env ceilings, TDPO phases, seeds vmapped,
