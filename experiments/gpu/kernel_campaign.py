@@ -76,11 +76,11 @@ def scan_fn(env, params, horizon, window):
     return jax.jit(run)
 
 
-def kernel_fn(env, params, horizon, window, block, warps):
+def kernel_fn(env, params, horizon, window, block, warps, hoist=False):
     def run(keys, times, offsets):
         return rollout_kernel.rollouts(env, params, keys, times, offsets, horizon=horizon,
                                        discount=0.999, window=window, block=block,
-                                       num_warps=warps)  # fmt: skip
+                                       num_warps=warps, hoist_weights=hoist)  # fmt: skip
 
     return jax.jit(run)
 
@@ -144,13 +144,13 @@ def main() -> None:
                 entry["scan_us_per_step"] = 1e6 * run / horizon
                 entry["scan_compile_s"] = first - run
                 save(f"raw_{name}_{lanes}", entry)
-                variants = [tuple(int(x) for x in v.split("x")) for v in args.variants]
-                variants = [(b, w or None) for b, w in variants]
-                for block, warps in variants:
-                    _, first, run = timed(kernel_fn(env, params, horizon, window, block, warps),
-                                          *inputs)  # fmt: skip
-                    entry[f"kernel_b{block}_w{warps}_us_per_step"] = 1e6 * run / horizon
-                    entry[f"kernel_b{block}_w{warps}_compile_s"] = first - run
+                for variant in args.variants:
+                    hoist = variant.endswith("h")
+                    block, warps = (int(x) for x in variant.rstrip("h").split("x"))
+                    fn = kernel_fn(env, params, horizon, window, block, warps or None, hoist)
+                    _, first, run = timed(fn, *inputs)
+                    entry[f"kernel_{variant}_us_per_step"] = 1e6 * run / horizon
+                    entry[f"kernel_{variant}_compile_s"] = first - run
                     save(f"raw_{name}_{lanes}", entry)
         if "iteration" in args.sections:
             entry = {}

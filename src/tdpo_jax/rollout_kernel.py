@@ -101,6 +101,7 @@ def rollouts(
     payoff_discount: jax.Array | float | None = None,
     block: int = DEFAULT_BLOCK,
     num_warps: int | None = None,
+    hoist_weights: bool = False,
     interpret: bool | None = None,
 ) -> RolloutResult:
     """`jax.vmap(rollout.rollout)` over M lanes, as one kernel.
@@ -114,6 +115,8 @@ def rollouts(
       horizon, discount, window, payoff_discount: as `rollout.rollout`.
       block: lanes per program (a power of 2, ≥ 16).
       num_warps: Triton warps per program (None: Triton's default).
+      hoist_weights: load the policy weights into registers once, before the time loop, instead
+        of from the (L1-cached) refs at every step; more registers per thread.
       interpret: run the kernel through XLA instead of Triton (default: on a CPU backend).
     Returns:
       A `RolloutResult` with a leading [M] axis (and [M, K] branch fields).
@@ -178,7 +181,7 @@ def rollouts(
         times = tuple(times_ref[k, :] for k in range(num_branches))
         offset = tuple(offsets_ref[j, :] for j in range(action_size))
         gamma, gamma_payoff = discounts_ref[0], discounts_ref[1]
-        policy = _load_policy(weight_refs, obs_size, action_size)
+        hoisted = _load_policy(weight_refs, obs_size, action_size) if hoist_weights else None
         zero = jnp.zeros((block,), dtype)
         carry = (
             lane_state,
@@ -202,6 +205,7 @@ def rollouts(
             state, obs, alive, disc, undisc, branch, steps, w_obs, w_act = carry
             since = tuple(t - time for time in times)
             in_window = tuple((s >= 0) & (s < window) for s in since)
+            policy = hoisted or _load_policy(weight_refs, obs_size, action_size)
             mean = _policy(policy, obs)
             action = tuple(
                 m + jnp.where(in_window[0], o, 0.0) for m, o in zip(mean, offset, strict=True)
