@@ -175,7 +175,7 @@ def main() -> None:
                 overrides.update(horizon=horizon, num_pairs=16, line_search_states=4)
             cfg, hp = for_env(env, **overrides)
             iteration = make_iteration(env, cfg)
-            states = jax.vmap(lambda k: init_train_state(env, cfg, k, hp))(
+            states = jax.vmap(lambda k, e=env, c=cfg, h=hp: init_train_state(e, c, k, h))(
                 jax.random.split(jax.random.PRNGKey(1), seeds)
             )
             many = jax.jit(jax.vmap(iteration, in_axes=(0, None)))
