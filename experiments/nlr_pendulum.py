@@ -25,7 +25,7 @@ from tdpo_jax.config import for_env
 from tdpo_jax.envs.pendulum_nlr import NLRPendulum, nlr_reward_terms
 from tdpo_jax.iteration import normalizer
 from tdpo_jax.rollout import record_trajectory
-from tdpo_jax.run import RunOptions, run_training
+from tdpo_jax.train.run import RunOptions, run_training
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402

@@ -18,10 +18,10 @@ from tdpo_jax import envs
 from tdpo_jax.cli import bench, compare, evaluate, export, hpo, render, sweep, train
 from tdpo_jax.config import HParams, for_env, validate_hparams
 from tdpo_jax.policy import init_policy, load_policy, save_policy
-from tdpo_jax.run import RunOptions
-from tdpo_jax.rundir import default_run_dir
+from tdpo_jax.rundir.directory import default_run_dir
 from tdpo_jax.sweep import run_sweep
 from tdpo_jax.train import fit, make_train
+from tdpo_jax.train.run import RunOptions
 
 COMMANDS = {"train": train.main, "sweep": sweep.main, "bench": bench.main,
             "evaluate": evaluate.main, "render": render.main, "compare": compare.main,

@@ -4,9 +4,9 @@ import chex
 import jax
 from smooth_env import SmoothOscillator
 
-from tdpo_jax.checkpoint import load_train_state, save_train_state
 from tdpo_jax.config import for_env
 from tdpo_jax.policy import load_policy, save_policy
+from tdpo_jax.rundir.checkpoint import load_train_state, save_train_state
 from tdpo_jax.train import make_train
 
 

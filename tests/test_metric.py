@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from jax.flatten_util import ravel_pytree
 
-from tdpo_jax import metric
+from tdpo_jax import curvature
 from tdpo_jax.config import HParams
 from tdpo_jax.policy import apply_policy, init_policy
 
@@ -38,11 +38,11 @@ def relative_error(a, b):
 def test_product_equals_materialised_matrix(problem, kind):
     params, obs, flat, unravel, vectors = problem
     if kind == "wasserstein":
-        product = metric.wasserstein_product(params, obs)
+        product = curvature.wasserstein_product(params, obs)
         dense = dense_gauss_newton(lambda p: apply_policy(p, obs), flat, unravel)
     else:
-        product = metric.sensitivity_product(params, obs)
-        dense = dense_gauss_newton(lambda p: metric.policy_obs_jacobian(p, obs), flat, unravel)
+        product = curvature.sensitivity_product(params, obs)
+        dense = dense_gauss_newton(lambda p: curvature.policy_obs_jacobian(p, obs), flat, unravel)
     for v in vectors:
         assert relative_error(product(v), dense @ v) < 1e-10
 
@@ -50,8 +50,8 @@ def test_product_equals_materialised_matrix(problem, kind):
 @pytest.mark.parametrize("kind", ["wasserstein", "sensitivity"])
 def test_product_is_symmetric_positive_semidefinite(problem, kind):
     params, obs, flat, _, vectors = problem
-    make = metric.wasserstein_product if kind == "wasserstein" else metric.sensitivity_product
-    matrix = metric.materialize(make(params, obs), flat.size, flat.dtype)
+    make = curvature.wasserstein_product if kind == "wasserstein" else curvature.sensitivity_product
+    matrix = curvature.materialize(make(params, obs), flat.size, flat.dtype)
     np.testing.assert_allclose(matrix, matrix.T, rtol=0, atol=1e-10 * jnp.abs(matrix).max())
     eigenvalues = jnp.linalg.eigvalsh(matrix)
     assert eigenvalues.min() > -1e-10 * eigenvalues.max()
@@ -61,7 +61,7 @@ def test_product_is_symmetric_positive_semidefinite(problem, kind):
 
 def test_sensitivity_jacobian_matches_finite_differences(problem):
     params, obs, *_ = problem
-    jac = metric.policy_obs_jacobian(params, obs)  # [N, L, act, obs]
+    jac = curvature.policy_obs_jacobian(params, obs)  # [N, L, act, obs]
     eps = 1e-6
     for k in range(OBS):
         step = jnp.zeros(OBS).at[k].set(eps)
@@ -73,10 +73,10 @@ def test_operator_combines_damping_and_sensitivity(problem):
     params, obs, flat, unravel, vectors = problem
     hparams = HParams(wasserstein_coef=4.0, sensitivity_coef=3.0, cg_damping=0.5)
     h2 = dense_gauss_newton(lambda p: apply_policy(p, obs), flat, unravel)
-    h1 = dense_gauss_newton(lambda p: metric.policy_obs_jacobian(p, obs), flat, unravel)
+    h1 = dense_gauss_newton(lambda p: curvature.policy_obs_jacobian(p, obs), flat, unravel)
     dense = h2 + 0.5 * jnp.eye(flat.size) + (3.0 / 4.0) * h1
-    with_h1 = metric.tdpo_operator(params, obs, hparams, use_sensitivity=True)
-    without = metric.tdpo_operator(params, obs, hparams, use_sensitivity=False)
+    with_h1 = curvature.tdpo_operator(params, obs, hparams, use_sensitivity=True)
+    without = curvature.tdpo_operator(params, obs, hparams, use_sensitivity=False)
     for v in vectors:
         assert relative_error(with_h1(v), dense @ v) < 1e-10
         assert relative_error(without(v), (h2 + 0.5 * jnp.eye(flat.size)) @ v) < 1e-10

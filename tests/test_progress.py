@@ -13,10 +13,9 @@ import numpy as np
 import pytest
 from smooth_env import SmoothOscillator
 
-from tdpo_jax import progress
 from tdpo_jax.config import for_env
 from tdpo_jax.iteration import IterationMetrics, steps_per_iteration
-from tdpo_jax.train import fit, make_train
+from tdpo_jax.train import fit, make_train, sinks
 
 SMALL = dict(num_pairs=4, window=2, line_search_states=2, init_exploration_std=0.3)
 
@@ -55,19 +54,19 @@ def test_flat_rows_and_metrics_jsonl_keep_their_names(trained):
     assert isinstance(rows[0]["cg_converged"], bool) and isinstance(rows[0]["iteration"], int)
     written = [json.loads(line) for line in path.read_text().splitlines()]
     assert written == rows  # the JSONL sink writes exactly the rows fit returns
-    assert [progress.flat(m) for _, m in calls] == rows  # grouped → flat is the inverse
+    assert [sinks.flat(m) for _, m in calls] == rows  # grouped → flat is the inverse
 
 
 def test_jsonl_sink_never_leaves_half_a_line(tmp_path, monkeypatch):
     path = tmp_path / "m.jsonl"
-    sink = progress.JsonlSink(path)
+    sink = sinks.JsonlSink(path)
     sink(1, {"train/iteration": 1.0, "train/normalized_payoff": -1.0})
     before = path.read_bytes()
 
     def full_disk(fd):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(progress.os, "fsync", full_disk)
+    monkeypatch.setattr(sinks.os, "fsync", full_disk)
     with pytest.raises(OSError, match="No space left on device"):
         sink(2, {"train/iteration": 2.0, "train/normalized_payoff": -0.5})
     assert path.read_bytes() == before and sink.offset == len(before)
@@ -90,7 +89,7 @@ def read_events(logdir):
 
 def test_tensorboard_sink_writes_every_scalar_against_env_steps(trained, tmp_path):
     _, _, _, _, calls, _ = trained
-    sink = progress.TensorBoardSink(tmp_path / "tb")
+    sink = sinks.TensorBoardSink(tmp_path / "tb")
     for steps, metrics in calls:
         sink(steps, metrics)
     sink.close()
@@ -105,7 +104,7 @@ def test_wandb_sink_uses_the_module_only_when_asked(monkeypatch, tmp_path):
     run = types.SimpleNamespace(log=lambda m, step: logged.append((step, m)), finish=lambda: None)
     fake = types.SimpleNamespace(init=lambda **kw: inits.append(kw) or run)
     monkeypatch.setitem(sys.modules, "wandb", fake)
-    sink = progress.WandbSink(tmp_path, {"env": "pendulum"}, run_id="abc")
+    sink = sinks.WandbSink(tmp_path, {"env": "pendulum"}, run_id="abc")
     sink(520, {"train/normalized_payoff": -1.0, "time/chunk_end": 1.0})
     sink.close()
     assert inits[0]["id"] == "abc" and inits[0]["resume"] == "allow"
@@ -113,7 +112,7 @@ def test_wandb_sink_uses_the_module_only_when_asked(monkeypatch, tmp_path):
     assert logged == [(520, {"train/normalized_payoff": -1.0})]
     monkeypatch.setitem(sys.modules, "wandb", None)  # not installed
     with pytest.raises(ValueError, match="pip install wandb"):
-        progress.WandbSink(tmp_path, {}, run_id="abc")
+        sinks.WandbSink(tmp_path, {}, run_id="abc")
 
 
 def test_make_train_reports_from_inside_jit_and_vmap_without_changing_numbers(trained):
@@ -134,7 +133,7 @@ def test_make_train_reports_from_inside_jit_and_vmap_without_changing_numbers(tr
 
 
 def test_log_targets_are_checked():
-    assert progress.parse_log_targets("tensorboard,wandb") == ("tensorboard", "wandb")
-    assert progress.parse_log_targets("none") == ()
+    assert sinks.parse_log_targets("tensorboard,wandb") == ("tensorboard", "wandb")
+    assert sinks.parse_log_targets("none") == ()
     with pytest.raises(ValueError, match="unknown target.*'tensorbord'"):
-        progress.parse_log_targets("tensorbord")
+        sinks.parse_log_targets("tensorbord")

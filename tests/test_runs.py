@@ -23,7 +23,7 @@ from smooth_env import SmoothOscillator
 from tdpo_jax.config import for_env
 from tdpo_jax.iteration import steps_per_iteration
 from tdpo_jax.policy import load_policy
-from tdpo_jax.rundir import read_rows, truncate_metrics
+from tdpo_jax.rundir.directory import read_rows, truncate_metrics
 from tdpo_jax.train import ChunkSizer, fit
 
 TINY = ["--env", "pendulum", "--horizon", "30", "--num-pairs", "8", "--line-search-states", "4",
@@ -209,7 +209,7 @@ def test_metrics_truncated_back_to_the_checkpoint(tmp_path):
 
 
 def test_overwrite_replaces_only_a_runs_own_files(tmp_path):
-    from tdpo_jax.rundir import prepare_new_run_dir
+    from tdpo_jax.rundir.directory import prepare_new_run_dir
 
     run = tmp_path / "run"
     (run / "checkpoint" / "3").mkdir(parents=True)
@@ -238,9 +238,9 @@ def test_a_wait_serves_stop_requests_and_heartbeats():
 
 @pytest.mark.filterwarnings("error::pytest.PytestUnraisableExceptionWarning")  # no flood
 def test_a_damaged_checkpoint_falls_back_to_the_one_before(tmp_path):
-    from tdpo_jax.checkpoint import RunCheckpoints
     from tdpo_jax.iteration import init_train_state
-    from tdpo_jax.resume import latest_checkpoint
+    from tdpo_jax.rundir.checkpoint import RunCheckpoints
+    from tdpo_jax.rundir.resume import latest_checkpoint
 
     env = SmoothOscillator(horizon=10)
     config, hparams = for_env(env, num_pairs=4, window=2, line_search_states=2)

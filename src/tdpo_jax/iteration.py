@@ -15,7 +15,7 @@ import jax.numpy as jnp
 from brax.envs.base import Env
 from jax.flatten_util import ravel_pytree
 
-from tdpo_jax import counter, devine, explorer, guard, metric
+from tdpo_jax import counter, curvature, devine, explorer, guard
 from tdpo_jax.cg import CGInfo, conjugate_gradient
 from tdpo_jax.config import HParams, TDPOConfig
 from tdpo_jax.counter import Counter64
@@ -104,7 +104,7 @@ def solve_direction(
       (g [P], x [P], CGInfo), flat in `ravel_pytree(params)` order.
     """
     flat_grad, _ = ravel_pytree(surrogate_gradient(params, batch))
-    operator = metric.tdpo_operator(params, batch.obs, hparams, config.use_sensitivity)
+    operator = curvature.tdpo_operator(params, batch.obs, hparams, config.use_sensitivity)
     direction, info = conjugate_gradient(
         operator, flat_grad, config.cg_max_iterations, hparams.cg_residual_tol
     )
@@ -118,7 +118,7 @@ def make_iteration(
     increment = steps_per_iteration(config, env.action_size)
 
     def iteration(state: TrainState, hparams: HParams) -> tuple[TrainState, IterationMetrics]:
-        # The surrogate, the metric products and CG must not run on TF32 matmuls (DESIGN.md).
+        # The surrogate, the curvature products and CG must not run on TF32 matmuls (DESIGN.md).
         with jax.default_matmul_precision("highest"):
             return _iteration(state, hparams)
 

@@ -29,7 +29,7 @@ def main(argv: list[str] | None = None) -> None:
 
 def _run(args: CompareArgs) -> None:
     from tdpo_jax.compare import compare
-    from tdpo_jax.rundir import check_output_dir
+    from tdpo_jax.rundir.directory import check_output_dir
 
     check_output_dir(args.out, "--out")  # before any method trains
     compare(args)

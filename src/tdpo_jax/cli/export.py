@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point of `python -m tdpo_jax.export`; exits 2 with one line on bad input (a missing
     [export] extra too), 1 on a failed check."""
     from tdpo_jax import export_check
-    from tdpo_jax.rundir import write_atomic
+    from tdpo_jax.rundir.directory import write_atomic
 
     args = parse_args(ExportArgs, argv, "python -m tdpo_jax.export", ExportArgs.__doc__)
     params, paths = run_or_exit(lambda: _export(args), also=(ImportError,))
@@ -76,7 +76,7 @@ def _export(args: ExportArgs) -> tuple[Any, list[Path]]:
     from tdpo_jax.export import export_policy
     from tdpo_jax.export_c import check_name
     from tdpo_jax.policy import load_policy, policy_shapes
-    from tdpo_jax.rundir import check_output_dir, check_output_file
+    from tdpo_jax.rundir.directory import check_output_dir, check_output_file
 
     if not args.policy.is_file():
         raise FileNotFoundError(f"policy file {str(args.policy)!r} does not exist")

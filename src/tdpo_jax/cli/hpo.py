@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> None:
 def _run(args: HpoArgs) -> None:
     from tdpo_jax import envs
     from tdpo_jax.hpo import SearchSettings, run_search
-    from tdpo_jax.rundir import check_output_dir
+    from tdpo_jax.rundir.directory import check_output_dir
     from tdpo_jax.sharding import describe_devices, lane_mesh
 
     study_name = args.study_name or f"tdpo-{args.env}"

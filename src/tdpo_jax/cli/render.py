@@ -75,7 +75,7 @@ def _run(args: RenderArgs) -> dict[str, Any]:
         is_leg,
         render,
     )
-    from tdpo_jax.rundir import check_output_file
+    from tdpo_jax.rundir.directory import check_output_file
 
     if args.out is None and args.strip is None:
         raise ValueError("nothing to write: pass --out VIDEO and/or --strip IMAGE")

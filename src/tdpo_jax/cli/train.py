@@ -207,7 +207,7 @@ def main(argv: list[str] | None = None) -> None:
         "python -m tdpo_jax.train",
         " ".join(RunArgs.__doc__.split()),
     )
-    from tdpo_jax.signals import EXIT_STATUS
+    from tdpo_jax.rundir.signals import EXIT_STATUS
     from tdpo_jax.train import NonFiniteError, TrainingInterrupted
 
     try:
@@ -236,8 +236,8 @@ _OPTION_FLAGS = {
 
 
 def _run(args: Any) -> None:
-    from tdpo_jax.progress import parse_log_targets
-    from tdpo_jax.run import RunOptions
+    from tdpo_jax.train.run import RunOptions
+    from tdpo_jax.train.sinks import parse_log_targets
 
     given = {
         field: getattr(args, flag)
@@ -267,12 +267,12 @@ def _tdpo_overrides(args: Any) -> dict[str, Any]:
 def _new_run(args: Any, options: Any) -> None:
     from tdpo_jax import envs
     from tdpo_jax.config import for_env
-    from tdpo_jax.run import run_training
     from tdpo_jax.sharding import describe_devices, lane_mesh
+    from tdpo_jax.train.run import run_training
 
     base = {}
     if args.config is not None:
-        from tdpo_jax.rundir import read_settings_file
+        from tdpo_jax.rundir.directory import read_settings_file
 
         base = read_settings_file(args.config)
     env_name = args.env or base.get("env")
@@ -309,8 +309,8 @@ def _new_run(args: Any, options: Any) -> None:
 
 
 def _resume(args: Any, options: dict[str, Any]) -> None:
-    from tdpo_jax.run import resume_training
-    from tdpo_jax.rundir import read_run_config
+    from tdpo_jax.rundir.directory import read_run_config
+    from tdpo_jax.train.run import resume_training
 
     if args.run_dir is not None or args.overwrite or args.config is not None:
         raise ValueError(

@@ -21,8 +21,8 @@ from brax.envs.base import Env
 
 from tdpo_jax import sharding
 from tdpo_jax.config import HParams, for_env
-from tdpo_jax.progress import ProgressFn
 from tdpo_jax.train import make_train
+from tdpo_jax.train.sinks import ProgressFn
 
 
 def grid_points(grid: dict[str, list[float]], seeds: list[int]) -> list[dict[str, Any]]:

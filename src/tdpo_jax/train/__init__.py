@@ -7,7 +7,6 @@ runs the same iteration in jitted chunks and reports, saves and checks only betw
     python -m tdpo_jax.train --env pendulum_nlr_v1 --iterations 200
 """
 
-from tdpo_jax.train.dispatch import ChunkRunner, ChunkSizer, TrainingInterrupted
 from tdpo_jax.train.loop import NonFiniteError, fit
 from tdpo_jax.train.program import (
     Chunk,
@@ -16,6 +15,7 @@ from tdpo_jax.train.program import (
     make_train,
     metrics_to_rows,
 )
+from tdpo_jax.train.runner import ChunkRunner, ChunkSizer, TrainingInterrupted
 
 __all__ = [
     "Chunk",

@@ -14,9 +14,9 @@ from brax.envs.base import Env
 from tdpo_jax import counter, guard
 from tdpo_jax.config import HParams, TDPOConfig, validate
 from tdpo_jax.iteration import TrainState, init_train_state, steps_per_iteration
-from tdpo_jax.progress import JsonlSink, PrintProgress, ProgressFn, grouped
-from tdpo_jax.train.dispatch import ChunkRunner, ChunkSizer
 from tdpo_jax.train.program import iterations_for_budget, metrics_to_rows
+from tdpo_jax.train.runner import ChunkRunner, ChunkSizer
+from tdpo_jax.train.sinks import JsonlSink, PrintProgress, ProgressFn, grouped
 
 
 class NonFiniteError(RuntimeError):
@@ -48,15 +48,15 @@ def fit(
       env, config, hparams, key: what to train, how, and the seed (`key` is unused if `state`).
       num_iterations: iterations to run in this call; or give `num_timesteps` instead.
       chunk_size: iterations per jitted chunk; None sizes chunks by wall time (one iteration
-        first, then about `chunk_seconds` each; `tdpo_jax.train.dispatch`).
+        first, then about `chunk_seconds` each; `tdpo_jax.train.runner`).
       metrics_path: append each iteration's flat row to this JSONL file.
       log: text messages (compile times, heartbeats, and the progress line if no progress_fn).
       state: continue from this state (e.g. a restored checkpoint) instead of a fresh one.
       num_timesteps: a budget in env steps for this call, rounded up to whole iterations.
       progress_fn: `progress_fn(env_steps, metrics)` per iteration with the grouped metrics of
-        `tdpo_jax.progress` (default: one printed line per chunk through `log`).
-      checkpoints: a `tdpo_jax.checkpoint.RunCheckpoints`: saves when due, on a stop request and
-        at the end.
+        `tdpo_jax.train.sinks` (default: one printed line per chunk through `log`).
+      checkpoints: a `tdpo_jax.rundir.checkpoint.RunCheckpoints`: saves when due, on a stop
+        request and at the end.
       should_stop: polled while the device works; a truthy return (its reason) stops training
         with `TrainingInterrupted` after saving the last completed state.
       max_consecutive_rejections: stop with NonFiniteError after this many rejected iterations

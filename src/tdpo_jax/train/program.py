@@ -20,7 +20,7 @@ from tdpo_jax.iteration import (
     make_iteration,
     steps_per_iteration,
 )
-from tdpo_jax.progress import ProgressFn, grouped
+from tdpo_jax.train.sinks import ProgressFn, grouped
 
 Chunk = Callable[[TrainState, HParams], tuple[TrainState, IterationMetrics]]
 ReportingChunk = Callable[[TrainState, HParams, Any], tuple[TrainState, IterationMetrics]]
@@ -57,7 +57,7 @@ def make_train(
     Args:
       env, config, num_iterations: what to train, how, for how long (static).
       progress_fn: off by default. If given, a host callback (`jax.debug.callback`) calls
-        `progress_fn(env_steps, metrics)` (the grouped metrics of `tdpo_jax.progress`) after
+        `progress_fn(env_steps, metrics)` (the grouped metrics of `tdpo_jax.train.sinks`) after
         every `progress_every` iterations while the program runs; under `vmap` it is called
         once per lane. The callback does not change the numbers, only when the host hears them.
         `train`'s optional third argument `report_progress` (a bool, vmapped with the lanes)

@@ -28,14 +28,11 @@ import jax
 from brax.envs.base import Env
 
 from tdpo_jax import envs, sharding
-from tdpo_jax.checkpoint import RunCheckpoints
 from tdpo_jax.config import HParams, TDPOConfig, for_env, validate
 from tdpo_jax.iteration import TrainState, steps_per_iteration
-from tdpo_jax.plots import plot_learning_curve
 from tdpo_jax.policy import check_finite, save_policy
-from tdpo_jax.progress import PrintProgress, TensorBoardSink, WandbSink, fan_out
-from tdpo_jax.resume import config_changes, latest_checkpoint
-from tdpo_jax.rundir import (
+from tdpo_jax.rundir.checkpoint import RunCheckpoints
+from tdpo_jax.rundir.directory import (
     default_run_dir,
     prepare_new_run_dir,
     read_rows,
@@ -43,8 +40,11 @@ from tdpo_jax.rundir import (
     truncate_metrics,
     write_atomic,
 )
-from tdpo_jax.signals import StopOnSignals
+from tdpo_jax.rundir.resume import config_changes, latest_checkpoint
+from tdpo_jax.rundir.signals import StopOnSignals
 from tdpo_jax.train import ChunkSizer, TrainingInterrupted, fit
+from tdpo_jax.train.plots import plot_learning_curve
+from tdpo_jax.train.sinks import PrintProgress, TensorBoardSink, WandbSink, fan_out
 
 
 @dataclasses.dataclass(frozen=True)

@@ -15,7 +15,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-# What a run writes (tdpo_jax.run); `overwrite` removes only these.
+# What a run writes (tdpo_jax.train.run); `overwrite` removes only these.
 RUN_FILES = (
     "config.json",
     "metrics.jsonl",
