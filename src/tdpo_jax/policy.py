@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tdpo_jax.rundir.directory import write_atomic
+from tdpo_jax.files import write_atomic
 
 Params = dict[str, dict[str, jax.Array]]
 

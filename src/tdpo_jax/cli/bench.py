@@ -14,7 +14,8 @@ def main(argv: list[str] | None = None) -> None:
     args = parse_args(BenchSettings, argv, "python -m tdpo_jax.bench", BenchSettings.__doc__)
     enable_x64(args.x64)
     from tdpo_jax.bench import format_tables, run_bench, validate_settings
-    from tdpo_jax.rundir.directory import check_output_file, write_atomic
+    from tdpo_jax.files import write_atomic
+    from tdpo_jax.rundir.directory import check_output_file
 
     run_or_exit(lambda: validate_settings(args))
     if args.json is not None:

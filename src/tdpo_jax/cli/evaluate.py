@@ -61,7 +61,8 @@ def _run(args: EvaluateArgs) -> dict[str, Any]:
         load_for_env,
         plot_episode,
     )
-    from tdpo_jax.rundir.directory import check_output_file, write_atomic
+    from tdpo_jax.files import write_atomic
+    from tdpo_jax.rundir.directory import check_output_file
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be ≥ 1, got {args.episodes}")

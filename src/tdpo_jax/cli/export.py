@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point of `python -m tdpo_jax.export`; exits 2 with one line on bad input (a missing
     [export] extra too), 1 on a failed check."""
     from tdpo_jax import export_check
-    from tdpo_jax.rundir.directory import write_atomic
+    from tdpo_jax.files import write_atomic
 
     args = parse_args(ExportArgs, argv, "python -m tdpo_jax.export", ExportArgs.__doc__)
     params, paths = run_or_exit(lambda: _export(args), also=(ImportError,))

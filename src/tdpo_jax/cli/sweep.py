@@ -55,7 +55,8 @@ def main(argv: list[str] | None = None) -> None:
     args = parse_args(SweepArgs, argv, "python -m tdpo_jax.sweep")
     enable_x64(args.x64)
     from tdpo_jax import envs
-    from tdpo_jax.rundir.directory import check_output_file, write_atomic
+    from tdpo_jax.files import write_atomic
+    from tdpo_jax.rundir.directory import check_output_file
     from tdpo_jax.sweep import format_table, run_sweep
 
     def sweep():

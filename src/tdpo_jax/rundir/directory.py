@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import datetime
 import json
-import os
 import secrets
 import shutil
 from pathlib import Path
 from typing import Any
+
+from tdpo_jax.files import write_atomic
 
 # What a run writes (tdpo_jax.train.run); `overwrite` removes only these.
 RUN_FILES = (
@@ -124,17 +125,6 @@ def _make_directory(directory: Path, flag: str, path: Path) -> None:
         directory.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise PermissionError(f"{flag} {str(path)!r}: {error.strerror or error}") from None
-
-
-def write_atomic(path: str | Path, data: str | bytes) -> None:
-    """Writes `data` to `path` through a temporary file and a rename (never half a file)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{secrets.token_hex(4)}")
-    try:
-        tmp.write_bytes(data.encode() if isinstance(data, str) else data)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def read_run_config(run_dir: str | Path) -> dict[str, Any]:

@@ -29,6 +29,7 @@ from brax.envs.base import Env
 
 from tdpo_jax import envs, sharding
 from tdpo_jax.config import HParams, TDPOConfig, for_env, validate
+from tdpo_jax.files import write_atomic
 from tdpo_jax.iteration import TrainState, steps_per_iteration
 from tdpo_jax.policy import check_finite, save_policy
 from tdpo_jax.rundir.checkpoint import RunCheckpoints
@@ -38,7 +39,6 @@ from tdpo_jax.rundir.directory import (
     read_rows,
     read_run_config,
     truncate_metrics,
-    write_atomic,
 )
 from tdpo_jax.rundir.resume import config_changes, latest_checkpoint
 from tdpo_jax.rundir.signals import StopOnSignals
