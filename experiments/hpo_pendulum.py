@@ -28,7 +28,7 @@ import tyro
 from tdpo_jax import envs
 from tdpo_jax.config import for_env
 from tdpo_jax.hpo import Lanes, SearchSettings, run_search
-from tdpo_jax.hpo_report import best_settings
+from tdpo_jax.hpo.report import best_settings
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tdpo_jax import envs
-from tdpo_jax.brax_compat import device_put_replicated, ensure_device_put_replicated
+from tdpo_jax.baselines.brax_compat import device_put_replicated, ensure_device_put_replicated
 from tdpo_jax.envs import brax_registry, registry
 
 

@@ -11,8 +11,8 @@ import jax
 import numpy as np
 import pytest
 
-from tdpo_jax.export_c import ordered_layers, write_c
-from tdpo_jax.export_check import (
+from tdpo_jax.export.c import ordered_layers, write_c
+from tdpo_jax.export.check import (
     TOLERANCE,
     check_export,
     compare,
@@ -21,7 +21,7 @@ from tdpo_jax.export_check import (
     reference_actions,
     run_c,
 )
-from tdpo_jax.export_onnx import write_onnx
+from tdpo_jax.export.onnx import write_onnx
 from tdpo_jax.policy import init_policy, load_policy, save_policy
 
 AGENTS = sorted(Path(__file__).parents[1].glob("experiments/reference_agents/*.npz"))

@@ -7,7 +7,7 @@ from smooth_env import SmoothOscillator
 
 from tdpo_jax import envs
 from tdpo_jax.config import for_env
-from tdpo_jax.hpo_space import (
+from tdpo_jax.hpo.space import (
     Dimension,
     check_space,
     default_space,

@@ -16,7 +16,6 @@ from smooth_env import SmoothOscillator
 
 from tdpo_jax import envs
 from tdpo_jax.cli import render as render_cli
-from tdpo_jax.drawing import leg_points
 from tdpo_jax.policy import init_policy, load_policy, save_policy
 from tdpo_jax.render import (
     DROP_THETA_HIP,
@@ -25,7 +24,14 @@ from tdpo_jax.render import (
     episode_kind,
     record_episode,
 )
-from tdpo_jax.video import drawn_frames, frame_indices, mujoco_frames, save_strip, write_video
+from tdpo_jax.render.drawing import leg_points
+from tdpo_jax.render.video import (
+    drawn_frames,
+    frame_indices,
+    mujoco_frames,
+    save_strip,
+    write_video,
+)
 
 FINAL_AGENT = (
     Path(__file__).parents[1] / "experiments/reference_agents/leg_4khz_step39997440000.npz"

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from brax.envs.base import Env
 
+from tdpo_jax.baselines.brax_compat import ensure_device_put_replicated
 from tdpo_jax.baselines.common import (
     PAPER_HIDDEN,
     Log,
@@ -30,7 +31,6 @@ from tdpo_jax.baselines.common import (
 )
 from tdpo_jax.baselines.saved_policy import PolicyTransform, PolicyTransformEnv, identity_transform
 from tdpo_jax.baselines.scoring import ScoringSpec, action_bound, make_scorer, transform_arrays
-from tdpo_jax.brax_compat import ensure_device_put_replicated
 from tdpo_jax.policy import Params
 
 # Library defaults we keep unless a setting overrides them are Brax's; these are the ones we set.

@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 
 from tdpo_jax import devine, envs, explorer
-from tdpo_jax.brax_compat import ensure_device_put_replicated
+from tdpo_jax.baselines.brax_compat import ensure_device_put_replicated
 from tdpo_jax.config import for_env, parse_env_options
 from tdpo_jax.iteration import (
     init_train_state,

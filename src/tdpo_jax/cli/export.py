@@ -1,5 +1,5 @@
 """`python -m tdpo_jax.export`: a policy as C99 or ONNX, checked against apply_policy; the
-writers and the check live in `tdpo_jax.export`, `export_c`, `export_onnx`, `export_check`."""
+writers and the check live in `tdpo_jax.export` (`c`, `onnx`, `check`)."""
 
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ class ExportArgs:
 def main(argv: list[str] | None = None) -> None:
     """Entry point of `python -m tdpo_jax.export`; exits 2 with one line on bad input (a missing
     [export] extra too), 1 on a failed check."""
-    from tdpo_jax import export_check
+    from tdpo_jax.export import check as export_check
     from tdpo_jax.files import write_atomic
 
     args = parse_args(ExportArgs, argv, "python -m tdpo_jax.export", ExportArgs.__doc__)
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> None:
 def _export(args: ExportArgs) -> tuple[Any, list[Path]]:
     """Checks the arguments and the output paths, writes the export; returns (params, files)."""
     from tdpo_jax.export import export_policy
-    from tdpo_jax.export_c import check_name
+    from tdpo_jax.export.c import check_name
     from tdpo_jax.policy import load_policy, policy_shapes
     from tdpo_jax.rundir.directory import check_output_dir, check_output_file
 

@@ -7,7 +7,7 @@
 Any policy file `tdpo_jax.policy.load_policy` reads (ours from a run directory, or a reference
 agent): an MLP of any depth and widths. After writing, the export is run outside Python (C:
 compiled with the system compiler; ONNX: onnxruntime) and its actions are compared with
-`apply_policy` on random observations (`export_check`).
+`apply_policy` on random observations (`export.check`).
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from tdpo_jax.export_c import write_c
-from tdpo_jax.export_onnx import write_onnx
+from tdpo_jax.export.c import write_c
+from tdpo_jax.export.onnx import write_onnx
 from tdpo_jax.policy import Params
 
 Format = Literal["c", "onnx"]

@@ -4,11 +4,11 @@
         --iterations 200 --study sqlite:///hpo.db
 
 Each batch asks Optuna's TPE sampler for B proposals and trains B × S lanes (every proposal on
-the same S seeds, 0 … S−1) as one `jit(vmap(...))` of `hpo_trial.make_trial`: `HParams` are
+the same S seeds, 0 … S−1) as one `jit(vmap(...))` of `trial.make_trial`: `HParams` are
 pytree leaves, so float settings vary per lane. Static `TDPOConfig` settings (num_pairs, window,
 …) change shapes, so proposals are grouped by their static values and each group is one program
 (one compile per group and lane count, cached for later batches). A trial's value is its
-objective averaged over the seeds (`hpo_trial`), and the study lives in any Optuna storage
+objective averaged over the seeds (`trial`), and the study lives in any Optuna storage
 (SQLite: stop and continue; `--trials` counts the study's finished trials).
 
 The sampler is Optuna's TPE with its defaults (as the paper, C.10.3) and the constant liar
@@ -28,10 +28,12 @@ import jax
 import numpy as np
 from brax.envs.base import Env
 
-from tdpo_jax import counter, hpo_report, hpo_space, sharding
+from tdpo_jax import counter, sharding
 from tdpo_jax.config import HParams, TDPOConfig, for_env
-from tdpo_jax.hpo_settings import SearchSettings
-from tdpo_jax.hpo_trial import Scoring, make_trial
+from tdpo_jax.hpo import report as hpo_report
+from tdpo_jax.hpo import space as hpo_space
+from tdpo_jax.hpo.settings import SearchSettings
+from tdpo_jax.hpo.trial import Scoring, make_trial
 from tdpo_jax.sweep import stack_lanes
 
 try:
@@ -191,7 +193,7 @@ def run_search(
     """Runs batches until the study holds `settings.trials` finished trials; writes the outputs.
 
     Returns:
-      `hpo_report.write_outputs`'s summary (best value, settings, command, file paths).
+      `report.write_outputs`'s summary (best value, settings, command, file paths).
     """
     settings.check()
     dims = dimensions(env, settings)

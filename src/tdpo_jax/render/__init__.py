@@ -5,12 +5,12 @@ builds, bench/trainer.py:250-262: θ_hip = −50°, θ_knee = −100°, at rest)
 it, as the paper's hardware figure shows. One greedy episode is recorded (`record_episode`),
 subsampled to the video's frame rate and drawn either
 
-* by matplotlib (`tdpo_jax.drawing`, the default): a planar drawing of the rail, slider, thigh,
-  shank, ground and ground force, from the recorded signals only, on any machine; or
+* by matplotlib (`tdpo_jax.render.drawing`, the default): a planar drawing of the rail, slider,
+  thigh, shank, ground and ground force, from the recorded signals only, on any machine; or
 * by MuJoCo's own renderer (`--renderer mujoco`, the leg only): `mujoco.Renderer` on the env's
   MjModel, which needs an OpenGL backend: `MUJOCO_GL=egl` on a GPU machine (or `osmesa`).
 
-The pendulum envs are drawn too (a rod on its pivot). Frames and files: `tdpo_jax.video`.
+The pendulum envs are drawn too (a rod on its pivot). Frames and files: `tdpo_jax.render.video`.
 """
 
 from __future__ import annotations
@@ -23,10 +23,9 @@ import numpy as np
 from brax.envs.base import Env, State
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-from tdpo_jax.drawing import Episode, leg_geometry, leg_points
 from tdpo_jax.policy import Params
-from tdpo_jax.rollout import record_trajectory
-from tdpo_jax.video import (
+from tdpo_jax.render.drawing import Episode, leg_geometry, leg_points
+from tdpo_jax.render.video import (
     check_video,
     drawn_frames,
     frame_indices,
@@ -35,6 +34,7 @@ from tdpo_jax.video import (
     strip_times,
     write_video,
 )
+from tdpo_jax.rollout import record_trajectory
 
 # What the leg's drawing reads of envs/leg.py's PHYSICS_METRICS (knee_z, foot_x, foot_z check
 # the drawing's kinematics, and give the strip its foot trace).

@@ -17,7 +17,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from tdpo_jax.drawing import Episode, painter
+from tdpo_jax.render.drawing import Episode, painter
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
 

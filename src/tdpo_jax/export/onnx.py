@@ -12,7 +12,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-from tdpo_jax.export_c import check_name
+from tdpo_jax.export.c import check_name
 from tdpo_jax.policy import Params, apply_policy, policy_shapes
 
 

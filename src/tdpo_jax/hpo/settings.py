@@ -1,6 +1,6 @@
 """What a hyper-parameter search trains and how it scores: `SearchSettings`.
 
-Its own module so that the search (`tdpo_jax.hpo`) and its reports (`tdpo_jax.hpo_report`) both
+Its own module so that the search (`tdpo_jax.hpo`) and its reports (`tdpo_jax.hpo.report`) both
 import it without importing each other.
 """
 
@@ -34,7 +34,7 @@ class SearchSettings:
     eval_seed: int
     eval_discount: float | None  # None: the env's discount
     fixed: dict[str, Any]  # TDPO settings shared by every trial (--set)
-    space: tuple[str, ...]  # dimension specs; () is `hpo_space.default_space`
+    space: tuple[str, ...]  # dimension specs; () is `hpo.space.default_space`
     x64: bool
     trials: int = 30
     batch: int = 10

@@ -6,7 +6,7 @@ brax 0.14.2 (its newest release) sets up PPO's, SAC's and APG's pmapped training
 missing, built as JAX's pmap migration guide (docs.jax.dev, migrate_pmap) replaces it, so
 `brax.training.agents.ppo.train.train` runs on our envs:
 
-    from tdpo_jax.brax_compat import ensure_device_put_replicated
+    from tdpo_jax.baselines.brax_compat import ensure_device_put_replicated
     ensure_device_put_replicated()
     make_policy, params, metrics = ppo.train(environment=env, ...)
 """

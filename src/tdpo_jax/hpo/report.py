@@ -23,7 +23,7 @@ from tdpo_jax.config import for_env
 if TYPE_CHECKING:
     import optuna
 
-    from tdpo_jax.hpo_settings import SearchSettings
+    from tdpo_jax.hpo.settings import SearchSettings
 
 
 def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
