@@ -5,7 +5,7 @@
 >>> envs.registered()[:3]
 """
 
-from tdpo_jax.envs import _names  # noqa: F401  (fills the registry)
+from tdpo_jax.envs import leg, pendulum  # noqa: F401  (each family registers its names)
 from tdpo_jax.envs.registry import env_class, make, register, registered
 
 __all__ = ["env_class", "make", "register", "registered"]

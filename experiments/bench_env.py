@@ -23,6 +23,7 @@ import json
 import platform
 import statistics
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -112,8 +113,11 @@ def time_env(name: str, setting: tuple, states, steps: int, repeats: int) -> dic
 
 def agreement(setting: tuple, steps: int) -> dict:
     """Float64 max deviation of MJX (this budget) from the converged C engine, two drops."""
+    # MuJoCo's C engine as the reference is test support (tests/support/leg_c_engine.py).
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from support.leg_c_engine import max_deviation
+
     from tdpo_jax import envs
-    from tdpo_jax.envs.leg_c_engine import max_deviation
 
     iterations, ls_iterations, tolerance = setting
     with jax.enable_x64(True):

@@ -22,7 +22,7 @@ import tyro
 
 from tdpo_jax import envs
 from tdpo_jax.config import for_env
-from tdpo_jax.envs.pendulum_nlr import NLRPendulum, nlr_reward_terms
+from tdpo_jax.envs.pendulum.nlr import NLRPendulum, nlr_reward_terms
 from tdpo_jax.iteration import normalizer
 from tdpo_jax.rollout import record_trajectory
 from tdpo_jax.train.run import RunOptions, run_training

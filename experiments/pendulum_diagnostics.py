@@ -31,7 +31,7 @@ from jax.flatten_util import ravel_pytree
 
 from tdpo_jax import devine, envs
 from tdpo_jax.config import HParams, TDPOConfig, for_env
-from tdpo_jax.envs.pendulum_dynamics import angle_normalize
+from tdpo_jax.envs.pendulum.dynamics import angle_normalize
 from tdpo_jax.iteration import init_train_state
 from tdpo_jax.rollout import record_trajectory, rollout
 from tdpo_jax.surrogate import surrogate

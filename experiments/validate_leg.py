@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import sys
 from pathlib import Path
 
 import jax
@@ -28,10 +29,13 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+# MuJoCo's C engine as the reference is test support (tests/support/leg_c_engine.py).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from support import leg_c_engine as ce  # noqa: E402
+
 from tdpo_jax import envs  # noqa: E402
-from tdpo_jax.envs import leg_c_engine as ce  # noqa: E402
-from tdpo_jax.envs.leg_motor import dyno_saturation  # noqa: E402
-from tdpo_jax.envs.leg_reward import reward_terms  # noqa: E402
+from tdpo_jax.envs.leg.motor import dyno_saturation  # noqa: E402
+from tdpo_jax.envs.leg.reward import reward_terms  # noqa: E402
 from tdpo_jax.evaluate import plot_episode  # noqa: E402
 from tdpo_jax.policy import apply_policy, load_policy  # noqa: E402
 

@@ -52,11 +52,11 @@ def test_later_registrations_reach_brax_and_clashes_are_refused(monkeypatch):
     # our own entries (a reload of the package) are replaced, another package's are not
     brax_registry.register_with_brax("pendulum", registry.make)
     monkeypatch.setattr(brax.envs, "_envs", dict(brax.envs._envs))
-    envs.register("pendulum_long", "tdpo_jax.envs.pendulum:Pendulum", episode_length=400)
+    envs.register("pendulum_long", "tdpo_jax.envs.pendulum.env:Pendulum", episode_length=400)
     assert brax.envs.get_environment("tdpo_jax/pendulum_long").config.episode_length == 400
     brax.envs.register_environment("tdpo_jax/taken", brax.envs._envs["ant"])
     with pytest.raises(ValueError, match="Brax already has an environment named 'tdpo_jax/taken'"):
-        envs.register("taken", "tdpo_jax.envs.pendulum:Pendulum")
+        envs.register("taken", "tdpo_jax.envs.pendulum.env:Pendulum")
     assert "taken" not in envs.registered()
 
 

@@ -124,7 +124,7 @@ def test_only_the_cli_parses_argv_or_sets_jax_flags():
     root = Path(__file__).parents[1]
     library = [
         path
-        for path in [*root.glob("src/tdpo_jax/**/*.py"), *root.glob("envs/*.py")]
+        for path in [*root.glob("src/tdpo_jax/**/*.py"), *root.glob("envs/**/*.py")]
         if "cli" not in path.relative_to(root).parts and path.name != "__main__.py"
     ]
     offenders = {str(p.relative_to(root)): uses for p in library if (uses := _cli_uses(p))}
@@ -157,7 +157,7 @@ def test_no_library_module_imports_the_cli():
 
     root = Path(__file__).parents[1]
     offenders = []
-    for path in [*root.glob("src/tdpo_jax/**/*.py"), *root.glob("envs/*.py")]:
+    for path in [*root.glob("src/tdpo_jax/**/*.py"), *root.glob("envs/**/*.py")]:
         if "cli" in path.relative_to(root).parts or path.name == "__main__.py":
             continue
         for node in ast.walk(ast.parse(path.read_text())):

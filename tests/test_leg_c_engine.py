@@ -11,9 +11,9 @@ round-off to at most ~1e-6 by 8000 steps (experiments/results/validate_leg.json)
 """
 
 import pytest
+from support.leg_c_engine import max_deviation
 
 from tdpo_jax import envs
-from tdpo_jax.envs.leg_c_engine import max_deviation
 
 STEPS = 4000
 QPOS_TOL, QVEL_TOL = 1e-6, 1e-4

@@ -1,4 +1,4 @@
-"""The fused leg physics (envs/leg_fused*.py) against MJX, per step, on random states.
+"""The fused leg physics (envs/leg/fused/) against MJX, per step, on random states.
 
 MJX runs MuJoCo's default solver budget (100 Newton / 50 line-search iterations) with a
 tolerance of 1e-14, i.e. converged; the fused physics runs the env's default. Both start from the
@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from tdpo_jax.envs import leg_fused
-from tdpo_jax.envs import leg_physics as physics
-from tdpo_jax.envs.leg_config import LegConfig
-from tdpo_jax.envs.leg_fused_model import fused_model
-from tdpo_jax.envs.leg_fused_solver import Problem, Row, _exact_line_search, total_cost
+from tdpo_jax.envs.leg import mjx_physics as physics
+from tdpo_jax.envs.leg.config import LegConfig
+from tdpo_jax.envs.leg.fused import physics as leg_fused
+from tdpo_jax.envs.leg.fused.model import fused_model
+from tdpo_jax.envs.leg.fused.solver import Problem, Row, _exact_line_search, total_cost
 
 PER_REGIME = 300
 L1 = L2 = 0.14

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tdpo_jax.envs.leg_motor import (
+from tdpo_jax.envs.leg.motor import (
     MotorState,
     dyno_saturation,
     integrate_motor,

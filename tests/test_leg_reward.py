@@ -6,8 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tdpo_jax.envs.leg_config import LegConfig
-from tdpo_jax.envs.leg_reward import (
+from tdpo_jax.envs.leg.config import LegConfig
+from tdpo_jax.envs.leg.reward import (
     DENSE_TERMS,
     SIMPLIFIED_TERMS,
     RewardInputs,

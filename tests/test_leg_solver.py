@@ -1,6 +1,6 @@
 """The solver options inside the leg env: MJX's `solver_loop` and the fused physics' loop form.
 
-LegConfig.solver_loop = "fixed" (envs/leg_solver.py, MJX only):
+LegConfig.solver_loop = "fixed" (envs/leg/mjx_solver.py, MJX only):
 
 The fixed loop runs every Newton iteration of the budget whatever `solver_tolerance` says, so with
 a loose tolerance it must still land where the early-exit loop lands at the tight default, while

@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from tdpo_jax import envs
-from tdpo_jax.envs.leg_motor import MotorState, dyno_saturation, integrate_motor, motor_roots
+from tdpo_jax.envs.leg.motor import MotorState, dyno_saturation, integrate_motor, motor_roots
 
 STEPS, IMPULSE_AT = 40, 10
 FIRST, BASE, IMPULSE = [1.0, -0.5], [0.3, 0.6], [3.0, -3.0]
 TABLE = np.loadtxt(
-    importlib.resources.files("tdpo_jax.envs") / "leg_omega_noise.csv",
+    importlib.resources.files("tdpo_jax.envs.leg") / "leg_omega_noise.csv",
     delimiter=",",
     skiprows=1,
 )

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tdpo_jax import envs
-from tdpo_jax.envs.pendulum_nlr import NLRPendulumConfig, nlr_reward_terms
+from tdpo_jax.envs.pendulum.nlr import NLRPendulumConfig, nlr_reward_terms
 
 DT = 0.05
 N = 201  # samples s_0..s_200 of a 200-step episode

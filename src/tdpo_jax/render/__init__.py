@@ -36,7 +36,7 @@ from tdpo_jax.render.video import (
 )
 from tdpo_jax.rollout import record_trajectory
 
-# What the leg's drawing reads of envs/leg.py's PHYSICS_METRICS (knee_z, foot_x, foot_z check
+# What the leg's drawing reads of envs/leg/env.py's PHYSICS_METRICS (knee_z, foot_x, foot_z check
 # the drawing's kinematics, and give the strip its foot trace).
 LEG_SIGNALS = ("hip_z", "theta_hip", "theta_knee", "ground_force", "knee_z", "foot_x", "foot_z")
 DROP_HEIGHT = 0.7  # m, hip height of the drop

@@ -20,7 +20,7 @@ STANDARD_GRAVITY = 9.81
 
 
 class LegGeometry(NamedTuple):
-    """The leg's planar kinematics, read from its MjModel (envs/leg.xml)."""
+    """The leg's planar kinematics, read from its MjModel (envs/leg/leg.xml)."""
 
     rail_x: float  # m, x of the slider rail and the hip axis
     thigh: float  # m, hip axis to knee axis

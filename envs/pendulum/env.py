@@ -3,11 +3,11 @@ non-local-reward variants (ENV_PENDULUM.md §7.1; experiments E4, E5, E6).
 
 One step from (θ, θ̇) with command u: the applied torque is the command issued `action_delay` steps
 earlier, clipped to ±max_torque; the cost wrap(θ)² + 0.1 θ̇² + 0.001 u² is taken on the pre-step
-state; then the semi-implicit Euler step of `pendulum_dynamics`. The reward is −cost, **not**
+state; then the semi-implicit Euler step of `dynamics`. The reward is −cost, **not**
 multiplied by dt, so the 5x / 25x variants' returns are about 5x / 25x larger. With
 `reward_every = k` those rewards are held back and paid every k steps (E6).
 
-TDPO defaults (`tdpo_defaults`; measurements and sweeps in `pendulum_defaults`' docstring): the
+TDPO defaults (`tdpo_defaults`; measurements and sweeps in `defaults`' docstring): the
 stand-up pendulums train with the discount of a 1 s horizon, γ = 1 − dt/1 s (0.5 s once the delay
 reaches 0.15 s), and are scored with Table 3's γ (`payoff_discount`); with C.9's C₂ = 125 and
 γ = 0.99 TDPO stalls near −3.6 because over ~100 steps the swing-up's return jumps with small
@@ -27,12 +27,12 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State
 
-from tdpo_jax.envs.pendulum_defaults import (
+from tdpo_jax.envs.pendulum.defaults import (
     STAND_UP_REWARD_GAP,
     pendulum_tdpo_defaults,
     stand_up_overrides,
 )
-from tdpo_jax.envs.pendulum_dynamics import (
+from tdpo_jax.envs.pendulum.dynamics import (
     angle_normalize,
     clip_torque,
     euler_step,
@@ -73,7 +73,7 @@ class PendulumConfig:
     discount: float = 0.99
     """γ of the env's payoff metric (Table 3: 0.99 / 0.998 / 0.9996; tdpo_defaults'
     payoff_discount, what `tdpo_jax.evaluate` scores with). TDPO trains with a shorter horizon
-    (`pendulum_defaults.stand_up_overrides`)."""
+    (`defaults.stand_up_overrides`)."""
 
     def __post_init__(self) -> None:
         if self.reward_every < 1 or self.action_delay < 0 or self.episode_length < 1:
@@ -149,7 +149,7 @@ class Pendulum(PendulumFamily):
     saturates the motor, and α = STAND_UP_REWARD_GAP = 5 per step (null −6.1 vs good −1.5), i.e.
     C₂ = 100·5/2² = 125, δ_max = 2000, σ₀ = 0.2 N·m for every variant (the per-step rewards, and
     thus α, do not change with dt, delay or, with ρ = γ, payment interval); then the stand-up
-    overrides of `pendulum_defaults`, chosen by sweeps: training γ = 1 − dt/τ (τ = 1 s; 0.5 s
+    overrides of `defaults`, chosen by sweeps: training γ = 1 − dt/τ (τ = 1 s; 0.5 s
     for delays ≥ 0.15 s), C₂ = 12.5, 8 line-search states, scored at `config.discount`.
     """
 
@@ -217,7 +217,7 @@ class Pendulum(PendulumFamily):
 
     @property
     def tdpo_defaults(self) -> dict[str, Any]:
-        """The family's C.9 defaults with the stand-up overrides (`pendulum_defaults`):
+        """The family's C.9 defaults with the stand-up overrides (`defaults`):
         `discount` = 1 − dt/τ (τ = 1 s, 0.5 s for delays ≥ 0.15 s), `payoff_discount` = Table
         3's γ, `wasserstein_coef` = 12.5, `line_search_states` = 8."""
         cfg = self._config

@@ -15,8 +15,8 @@ After action c_k the agent so gets o(s_{k−3}) and r(s_{k−3}); reset's o(s_0)
 steps 0-3. With observation_delay = 0 (the "easy" variants) the reference builds with
 mjstep1_after_mjstep: the reward is r(s_{k+1}) on o(s_{k+1}), undelayed.
 
-Physics (LegConfig.physics). "fused" (the default): envs/leg_fused.py, MuJoCo's step for this one
-model written out as straight-line per-lane JAX (kinematics, mass matrix, soft contacts and
+Physics (LegConfig.physics). "fused" (the default): envs/leg/fused/physics.py, MuJoCo's step for
+this one model written out as straight-line per-lane JAX (kinematics, mass matrix, soft contacts and
 friction loss, an exact-line-search Newton solve of 6 iterations, implicit-damping Euler) with no
 small matmuls or linalg calls, so that XLA can fuse a batched step into few kernels. "mjx": MuJoCo
 MJX on the same MjModel, the oracle the fused physics is tested against (per step against converged
@@ -42,7 +42,7 @@ Measured with experiments/bench_env.py (results/bench_env_gpu.json, results/benc
   env step) 286.5 ms vs 49.2 ms. On 2 shared CPU cores, B = 64: 1.71 ms vs 0.57 ms. The last
   10% (6/3) is not worth the margin.
 `LegConfig.solver_loop` = "fixed" runs the same Newton iterations with a static trip count
-(envs/leg_solver.py): no early exit, so no device-to-host read of the loop predicate per solver
+(envs/leg/mjx_solver.py): no early exit, so no device-to-host read of the loop predicate per solver
 iteration on a GPU. It passes the same C-engine check (tests/test_leg_c_engine.py); the default
 stays MJX's own early-exit loop until a GPU run shows the fixed loop is faster.
 """
@@ -56,13 +56,13 @@ import jax.numpy as jnp
 from brax.envs.base import Env, State
 
 from tdpo_jax.envs.base import scaled_tdpo_defaults
-from tdpo_jax.envs.leg_config import LegConfig
-from tdpo_jax.envs.leg_delay import delay_line, push
-from tdpo_jax.envs.leg_fused import FusedPhysics
-from tdpo_jax.envs.leg_motor import MotorState, dyno_saturation, integrate_motor, motor_roots
-from tdpo_jax.envs.leg_observation import noise_row, noise_table, observe
-from tdpo_jax.envs.leg_physics import MjxPhysics, load_mj_model
-from tdpo_jax.envs.leg_reward import RewardInputs, reward_terms, reward_vector, unstable_reward
+from tdpo_jax.envs.leg.config import LegConfig
+from tdpo_jax.envs.leg.delay import delay_line, push
+from tdpo_jax.envs.leg.fused.physics import FusedPhysics
+from tdpo_jax.envs.leg.mjx_physics import MjxPhysics, load_mj_model
+from tdpo_jax.envs.leg.motor import MotorState, dyno_saturation, integrate_motor, motor_roots
+from tdpo_jax.envs.leg.observation import noise_row, noise_table, observe
+from tdpo_jax.envs.leg.reward import RewardInputs, reward_terms, reward_vector, unstable_reward
 
 # reference train.py:56-58: act_x = β = 45 N·m, rew_x = α = 75 (appendix C.9 scaling rule).
 ACTION_SCALE, REWARD_SCALE = 45.0, 75.0

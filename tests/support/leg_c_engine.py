@@ -1,7 +1,7 @@
 """MuJoCo's C engine as the reference for the leg's physics backends (same MjModel, same controls).
 
 `mujoco.mj_step` and a backend's step (`mjx.step`, or the fused physics) run the model of
-`leg_physics.load_mj_model` from the same (qpos, qvel) under the same ctrl sequence; comparing the
+`mjx_physics.load_mj_model` from the same (qpos, qvel) under the same ctrl sequence; comparing the
 trajectories checks the port and the solver budget (tests/test_leg_c_engine.py,
 experiments/validate_leg.py, experiments/bench_env.py). Host-side numpy, float64.
 """
@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from tdpo_jax.envs.leg_solver import fixed_iteration_step
+from tdpo_jax.envs.leg.mjx_solver import fixed_iteration_step
 
 # A drop with a bent knee from 0.45 m (the foot lands after ≈0.2 s = 800 steps), then contact.
 DROP_QPOS = (0.45, -1.2, -1.6)
@@ -66,7 +66,7 @@ def mjx_trajectory(
     solver_loop: str = "while",
 ) -> tuple[np.ndarray, np.ndarray]:
     """The same as `c_engine_trajectory` with mjx.step (impl "jax"), in JAX's default float;
-    `solver_loop` "fixed" uses `leg_solver.fixed_iteration_step` (LegConfig.solver_loop)."""
+    `solver_loop` "fixed" uses `mjx_solver.fixed_iteration_step` (LegConfig.solver_loop)."""
     mjx_step = mjx.step if solver_loop == "while" else fixed_iteration_step
     sys = mjx.put_model(model, impl="jax")
     data = mjx.make_data(sys)

@@ -16,7 +16,7 @@ KNEE_RANGE = (-2.705260340591211, -0.6108652381980153)
 
 @dataclasses.dataclass(frozen=True)
 class LegConfig:
-    """Settings of `tdpo_jax.envs.leg.Leg`. Rates in Hz, times in s, angles in rad."""
+    """Settings of `tdpo_jax.envs.leg.env.Leg`. Rates in Hz, times in s, angles in rad."""
 
     # --- rates and episode (§6.2) ---
     inner_rate: int = 4000  # reference: inner_loop_rate; motor/delay/reward rate
@@ -53,23 +53,23 @@ class LegConfig:
     vel_slider_init: tuple[float, float] = (0.0, 0.0)  # reference: vel_slider_init
     noise_index_range: tuple[int, int] = (0, 400)  # randint [lo, hi) (binding.py noise_index)
     # --- physics, contact and solver ---
-    # "fused": our straight-line JAX physics of this model (envs/leg_fused.py, the default);
+    # "fused": our straight-line JAX physics of this model (envs/leg/fused/physics.py, the default);
     # "mjx": MuJoCo MJX, the oracle it is tested against (same model, same results)
     physics: str = "fused"
     ground_contact: str = "compliant"  # reference: ground_contact_type (compliant_v2)
     # fused physics: Newton iterations per step, each with an exact line search (no early exit);
     # 6 converge from a cold start on all of 10,000 random contact states (5 miss 8 of them)
     fused_iterations: int = 6
-    # fused physics: how the Newton iterations run (envs/leg_fused_solver.py `solve`): "scan"
+    # fused physics: how the Newton iterations run (envs/leg/fused/solver.py `solve`): "scan"
     # all of them in a fori_loop, "while" until converged, "unrolled" written out; "auto" is
     # "while" on a CPU and "scan" on an accelerator (where a loop predicate is read back)
     fused_loop: str = "auto"
-    # MJX (physics="mjx") solver budget; the "Solver settings" note in envs/leg.py says why.
+    # MJX (physics="mjx") solver budget; the "Solver settings" note in envs/leg/env.py says why.
     solver_iterations: int = 8  # mj opt.iterations (MuJoCo default 100)
     solver_ls_iterations: int = 4  # mj opt.ls_iterations (MuJoCo default 50)
     solver_tolerance: float = 1e-8  # mj opt.tolerance (MuJoCo default 1e-8)
     # "while": mjx.step's early-exit solver loop; "fixed": always the whole budget, with no
-    # data-dependent loop (envs/leg_solver.py says why that can be faster on a GPU)
+    # data-dependent loop (envs/leg/mjx_solver.py says why that can be faster on a GPU)
     solver_loop: str = "while"
 
     def __post_init__(self):

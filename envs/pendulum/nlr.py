@@ -16,8 +16,8 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import State
 
-from tdpo_jax.envs.pendulum import PendulumFamily
-from tdpo_jax.envs.pendulum_dynamics import clip_torque, euler_step, observe, uniform_initial_state
+from tdpo_jax.envs.pendulum.dynamics import clip_torque, euler_step, observe, uniform_initial_state
+from tdpo_jax.envs.pendulum.env import PendulumFamily
 
 # The terminal reward is C_R·R with C_R = PER_STEP_SCALE·(1−γ^T)/((1−γ)γ^T): after discounting it
 # is worth a per-step reward of 20·R over the whole episode (reference: r_coeff).

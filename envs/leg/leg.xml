@@ -9,7 +9,7 @@
       did this too; MJX's `euler` does the same unless the `eulerdamp` disable flag is set);
     * Newton solver, pyramidal friction cone, gravity (0, 0, -9.81);
     * solver iterations / line-search iterations / tolerance are MuJoCo's defaults here; the MJX
-      env overrides them from its config (`LegConfig.solver_*`), see envs/leg.py.
+      env overrides them from its config (`LegConfig.solver_*`), see envs/leg/env.py.
 
   Collisions: MJX has no cylinder-box (or cylinder-cylinder) collider, so every geom has
   contype = conaffinity = 0 and the ONLY colliding pair is the explicit `ground-contact` pair,

@@ -1,15 +1,18 @@
-"""Every registered environment name, in one place (classes are imported lazily on `make`)."""
+"""The pendulum family: the stand-up pendulum and its E4-E6 variants (`env`), the swinging
+pendulum with a frequency-domain reward (`nlr`), their shared dynamics (`dynamics`) and the
+stand-up TDPO defaults (`defaults`). Importing the package registers its names (classes are
+imported lazily on `make`)."""
 
 from tdpo_jax.envs.registry import register
 
 # Pendulum family (ENV_PENDULUM.md §7).
-_PENDULUM = "tdpo_jax.envs.pendulum:Pendulum"
-_NLR_PENDULUM = "tdpo_jax.envs.pendulum_nlr:NLRPendulum"
+_PENDULUM = "tdpo_jax.envs.pendulum.env:Pendulum"
+_NLR_PENDULUM = "tdpo_jax.envs.pendulum.nlr:NLRPendulum"
 _PI = 3.141592653589793  # math.pi; spelled out so this block adds no import to the file
 
 # gym Pendulum-v0 and its soft-horizon versions (E4, Table 3): the same 10 s at 20 / 100 / 500 Hz.
 # `discount` is Table 3's γ, the payoff metric; each variant's TDPO training settings (γ = 1 − dt/τ,
-# C₂, window, ...) follow from its config in envs/pendulum_defaults.py (issue 9).
+# C₂, window, ...) follow from its config in envs/pendulum/defaults.py (issue 9).
 register("pendulum", _PENDULUM)
 register("pendulum_5x", _PENDULUM, dt=0.01, episode_length=1000, discount=0.998)
 register("pendulum_25x", _PENDULUM, dt=0.002, episode_length=5000, discount=0.9996)
@@ -38,31 +41,3 @@ for _name, (_period, _offset, _std) in {
         theta_offset=_offset,
         amplitude_std_target=_std,
     )
-
-# Leg family (ENV_LEG.md §6). Fields are tdpo_jax.envs.leg_config.LegConfig's.
-_LEG = "tdpo_jax.envs.leg:Leg"
-# The "easy" builds (§6.9): 400 Hz inner loop, no noise, simplified reward, no delays, and the
-# fixed initial state of bench/trainer.py:250-262.
-_LEG_EASY = dict(
-    outer_rate=100,
-    inner_rate=400,
-    physics_timestep=2.5e-3,
-    obs_noise=False,
-    reward="simplified",
-    torque_delay=0.0,
-    observation_delay=0.0,
-    theta_hip_init=(-0.8726, -0.8726),
-    theta_knee_init=(-1.7453, -1.7453),
-    pos_slider_init=(0.4, 0.4),
-)
-register("leg", _LEG)  # libRollout.so: 4 kHz, T 8000, γ 0.99975 (the TDPO run)
-register("leg_100hz", _LEG, outer_rate=100)  # libRollout_100hz_xpo.so: 40 inner steps/action
-register("leg_simplified", _LEG, reward="simplified")  # 4 kHz with the §6.8 reward
-register("leg_100hz_simplified", _LEG, outer_rate=100, reward="simplified")
-register("leg_100hz_easy", _LEG, **_LEG_EASY)  # libRollout_100hz_xpo_easy.so
-# libRollout_100hz_td3mlp_easy_nc.so: as easy, but 10 physics substeps and non-compliant contact
-register(
-    "leg_100hz_easy_nc",
-    _LEG,
-    **{**_LEG_EASY, "physics_timestep": 2.5e-4, "ground_contact": "noncompliant"},
-)

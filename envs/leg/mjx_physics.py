@@ -4,8 +4,8 @@
 (tests compare them on it), with the reference's load-time overrides applied: the timestep and the
 ground-contact pair's solref/solimp (SimIF.cpp:942, 1008-1027), plus our MJX solver budget.
 
-A physics backend is what the leg env (envs/leg.py) steps and reads the state through; both
-(`MjxPhysics` here, `FusedPhysics` in leg_fused.py) have the same methods and keep the same
+A physics backend is what the leg env (envs/leg/env.py) steps and reads the state through; both
+(`MjxPhysics` here, `FusedPhysics` in fused/physics.py) have the same methods and keep the same
 semantics as `mjx.Data` after `mjx.step`: qpos/qvel of s_k, the derived quantities (site
 positions, contacts, contact forces) from the forward pass at s_{k−1}. Positions and velocities
 come in the leg's order (hip height, θ_hip, θ_knee).
@@ -22,8 +22,8 @@ import mujoco
 from mujoco import mjx
 from mujoco.mjx._src import support  # contact_force: not re-exported by mujoco.mjx
 
-from tdpo_jax.envs.leg_config import CONTACT_PARAMS, LegConfig
-from tdpo_jax.envs.leg_solver import fixed_iteration_step
+from tdpo_jax.envs.leg.config import CONTACT_PARAMS, LegConfig
+from tdpo_jax.envs.leg.mjx_solver import fixed_iteration_step
 
 XML_FILE = "leg.xml"
 
@@ -42,7 +42,7 @@ class LegIds(NamedTuple):
 
 def load_mj_model(config: LegConfig) -> mujoco.MjModel:
     """The leg's MjModel from the packaged leg.xml, with the config's overrides applied."""
-    xml = importlib.resources.files("tdpo_jax.envs").joinpath(XML_FILE).read_text()
+    xml = importlib.resources.files("tdpo_jax.envs.leg").joinpath(XML_FILE).read_text()
     model = mujoco.MjModel.from_xml_string(xml)
     model.opt.timestep = config.physics_timestep
     model.opt.iterations = config.solver_iterations
@@ -79,7 +79,7 @@ def physics_step(
 ) -> mjx.Data:
     """`substeps` MJX steps with the same ctrl. The result's kinematics (site_xpos, contacts)
     are those of the last step's starting state, as after the reference's mj_step1.
-    `solver_loop` "fixed" runs every step with the whole solver budget (leg_solver.py)."""
+    `solver_loop` "fixed" runs every step with the whole solver budget (mjx_solver.py)."""
     step = mjx.step if solver_loop == "while" else fixed_iteration_step
     if substeps == 1:
         return step(sys, data)

@@ -13,7 +13,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from tdpo_jax.envs.leg_config import LegConfig
+from tdpo_jax.envs.leg.config import LegConfig
 
 DENSE_TERMS = ("torque_smoothness", "foot_x", "posture", "torque", "velocity", "penalty")
 SIMPLIFIED_TERMS = (

@@ -23,7 +23,7 @@ def noise_table() -> np.ndarray:
 
     Read from the installed package (importlib.resources), so `pip install .` is self-contained.
     """
-    resource = importlib.resources.files("tdpo_jax.envs").joinpath(NOISE_FILE)
+    resource = importlib.resources.files("tdpo_jax.envs.leg").joinpath(NOISE_FILE)
     with resource.open("r") as f:
         table = np.loadtxt(f, delimiter=",", skiprows=1, dtype=np.float64)
     table.setflags(write=False)

@@ -1,6 +1,7 @@
-"""Constants of the leg's MjModel for the fused physics (envs/leg_fused.py), read and checked once.
+"""Constants of the leg's MjModel for the fused physics (envs/leg/fused/physics.py), read and
+checked once.
 
-`fused_model` turns the MjModel that MJX and MuJoCo's C engine run (leg_physics.load_mj_model)
+`fused_model` turns the MjModel that MJX and MuJoCo's C engine run (mjx_physics.load_mj_model)
 into Python floats, applying MuJoCo's clamps of the solver parameters (constraint._kbi) where they
 are constant, and refuses a model whose structure the closed-form dynamics would get wrong.
 """

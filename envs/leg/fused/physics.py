@@ -24,7 +24,7 @@ per step against MJX with a converged solver, and along trajectories against MuJ
 * MuJoCo's soft-constraint model (`_kbi`, `make_constraint`): impedance from solimp at |dist|,
   aref = −b·J·q̇ − k·imp·dist from solref, R = invweight·(1 − imp)/imp from the model's inverse
   weights (pyramidal: invweight·(1 + μ²)·2μ²/impratio);
-* the constraint solve (envs/leg_fused_solver.py: MJX's warm start, then exact Newton iterations,
+* the constraint solve (envs/leg/fused/solver.py: MJX's warm start, then exact Newton iterations,
   a static number of them: `LegConfig.fused_iterations`);
 * Euler with the joint damping integrated implicitly (`forward.euler`), semi-implicit in position.
 """
@@ -36,8 +36,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from tdpo_jax.envs.leg_fused_model import MJ_MINVAL, FusedModel, fused_model
-from tdpo_jax.envs.leg_fused_solver import (
+from tdpo_jax.envs.leg.fused.model import MJ_MINVAL, FusedModel, fused_model
+from tdpo_jax.envs.leg.fused.solver import (
     Problem,
     Row,
     add_scaled,
@@ -239,7 +239,7 @@ def resolve_loop(loop: str) -> str:
 
 
 class FusedPhysics:
-    """The leg stepped by this module: the same methods as `leg_physics.MjxPhysics`."""
+    """The leg stepped by this module: the same methods as `mjx_physics.MjxPhysics`."""
 
     def __init__(self, mj_model, config):
         self.model = fused_model(mj_model)
