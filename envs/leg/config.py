@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any, ClassVar
+
+from tdpo_jax.envs.validation import AT_LEAST_ONE, BOUNDS, INTERVAL, NON_NEGATIVE, POSITIVE
 
 FUSED_LOOPS = ("auto", "scan", "while", "unrolled")
 # The full knee constraint range, also the knee's initial-state range (§6.6, §6.7).
@@ -71,6 +74,43 @@ class LegConfig:
     # "while": mjx.step's early-exit solver loop; "fixed": always the whole budget, with no
     # data-dependent loop (envs/leg/mjx_solver.py says why that can be faster on a GPU)
     solver_loop: str = "while"
+
+    RANGES: ClassVar[dict[str, tuple[Any, str]]] = {
+        "inner_rate": AT_LEAST_ONE,
+        "outer_rate": AT_LEAST_ONE,
+        "physics_timestep": POSITIVE,
+        "episode_time": POSITIVE,
+        "torque_delay": NON_NEGATIVE,
+        "observation_delay": NON_NEGATIVE,
+        "motor_period": POSITIVE,
+        "motor_overshoot": (lambda v: 0 < v < 1, "0 < motor_overshoot < 1"),
+        "output_torque_scale": NON_NEGATIVE,
+        "omega_noise_scale": NON_NEGATIVE,
+        "torque_smoothness_coeff": NON_NEGATIVE,
+        "constraint_penalty": NON_NEGATIVE,
+        "omega_maxabs": POSITIVE,
+        "theta_hip_bounds": BOUNDS,
+        "theta_knee_bounds": BOUNDS,
+        "theta_hip_init": INTERVAL,
+        "theta_knee_init": INTERVAL,
+        "omega_hip_init": INTERVAL,
+        "omega_knee_init": INTERVAL,
+        "pos_slider_init": INTERVAL,
+        "vel_slider_init": INTERVAL,
+        "noise_index_range": (lambda v: 0 <= v[0] < v[1], "(lo, hi) with 0 ≤ lo < hi"),
+        "solver_iterations": AT_LEAST_ONE,
+        "solver_ls_iterations": AT_LEAST_ONE,
+        "solver_tolerance": NON_NEGATIVE,
+    }
+
+    def check_consistency(self) -> None:
+        """After the ranges (`tdpo_jax.envs.validation`): more than one inner step per physics
+        step would be rounded to one physics step per inner step, silently changing the physics."""
+        if self.physics_timestep > 1.0 / self.inner_rate * (1 + 1e-9):
+            raise ValueError(
+                f"invalid physics_timestep={self.physics_timestep!r}; valid: "
+                f"0 < physics_timestep ≤ 1/inner_rate = {1.0 / self.inner_rate!r}"
+            )
 
     def __post_init__(self):
         if self.reward not in ("dense", "simplified"):

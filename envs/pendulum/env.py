@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -39,6 +39,20 @@ from tdpo_jax.envs.pendulum.dynamics import (
     observe,
     uniform_initial_state,
 )
+from tdpo_jax.envs.validation import AT_LEAST_ONE, DISCOUNT, NON_NEGATIVE, POSITIVE
+
+# The ranges of the fields both pendulum configs have (`tdpo_jax.envs.validation`).
+COMMON_RANGES = {
+    "dt": POSITIVE,
+    "episode_length": AT_LEAST_ONE,
+    "max_torque": POSITIVE,
+    "max_speed": POSITIVE,
+    "m": POSITIVE,
+    "l": POSITIVE,
+    "init_angle": NON_NEGATIVE,
+    "init_speed": NON_NEGATIVE,
+    "discount": DISCOUNT,
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,6 +88,13 @@ class PendulumConfig:
     """γ of the env's payoff metric (Table 3: 0.99 / 0.998 / 0.9996; tdpo_defaults'
     payoff_discount, what `tdpo_jax.evaluate` scores with). TDPO trains with a shorter horizon
     (`defaults.stand_up_overrides`)."""
+
+    RANGES: ClassVar[dict[str, tuple[Any, str]]] = {
+        **COMMON_RANGES,
+        "reward_every": AT_LEAST_ONE,
+        "payment_discount": (lambda v: 0 < v <= 1, "0 < payment_discount ≤ 1"),
+        "action_delay": (lambda v: v >= 0, "an integer ≥ 0"),
+    }
 
     def __post_init__(self) -> None:
         if self.reward_every < 1 or self.action_delay < 0 or self.episode_length < 1:

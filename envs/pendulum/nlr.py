@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import jax
 import jax.numpy as jnp
 from brax.envs.base import State
 
 from tdpo_jax.envs.pendulum.dynamics import clip_torque, euler_step, observe, uniform_initial_state
-from tdpo_jax.envs.pendulum.env import PendulumFamily
+from tdpo_jax.envs.pendulum.env import COMMON_RANGES, PendulumFamily
+from tdpo_jax.envs.validation import POSITIVE
 
 # The terminal reward is C_R·R with C_R = PER_STEP_SCALE·(1−γ^T)/((1−γ)γ^T): after discounting it
 # is worth a per-step reward of 20·R over the whole episode (reference: r_coeff).
@@ -54,6 +55,13 @@ class NLRPendulumConfig:
     """Target standard deviation (RMS about the mean) of s, rad [des_amp]."""
     discount: float = 0.99
     """γ that sets C_R (the reference hard-codes 0.99) and tdpo_defaults['discount']."""
+
+    RANGES: ClassVar[dict[str, tuple[Any, str]]] = {
+        **COMMON_RANGES,
+        "episode_length": (lambda v: v >= 2, "an integer ≥ 2 (the reward is a spectrum)"),
+        "T_des": POSITIVE,
+        "amplitude_std_target": POSITIVE,
+    }
 
 
 class NLRPendulumState(NamedTuple):
