@@ -2,7 +2,7 @@
 
 `fit` runs jitted chunks of K iterations; a resumed run may cut the remaining iterations into other
 chunks than the uninterrupted one did. On CPU the final TrainState is bit-identical for every
-chunking (tests/test_runs.py); this script checks it on any device, for any env:
+chunking (tests/runs/test_runs.py); this script checks it on any device, for any env:
 
     python experiments/chunking_bits.py --env leg_100hz --iterations 8 --num-pairs 64 --json o.json
 

@@ -1,10 +1,8 @@
-import sys
-from pathlib import Path
+"""Fixtures shared by every test; shared code (toy envs, the subprocess runner, small settings) is
+in `support/`."""
 
 import jax
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parent))
 
 
 @pytest.fixture

@@ -43,8 +43,8 @@ Measured with experiments/bench_env.py (results/bench_env_gpu.json, results/benc
   10% (6/3) is not worth the margin.
 `LegConfig.solver_loop` = "fixed" runs the same Newton iterations with a static trip count
 (envs/leg/mjx_solver.py): no early exit, so no device-to-host read of the loop predicate per solver
-iteration on a GPU. It passes the same C-engine check (tests/test_leg_c_engine.py); the default
-stays MJX's own early-exit loop until a GPU run shows the fixed loop is faster.
+iteration on a GPU. It passes the same C-engine check (tests/envs/leg/test_leg_c_engine.py); the
+default stays MJX's own early-exit loop until a GPU run shows the fixed loop is faster.
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ Two kinds of batch, two tools:
   the reductions differently (measured on XLA:CPU: 1-ulp differences in CG's dot products, as
   between one lane run alone and the same lane in a batch of 3 on one device). So a batch of
   ≥ 2 lanes is padded to ≥ 2 lanes per device; blocks of 2 … 16 lanes gave the whole batch's
-  bits (tests/sharded_checks.py; the bench's device rows check it on each machine).
+  bits (tests/algo/sharded_checks.py; the bench's device rows check it on each machine).
 * The lanes of one run (DeVine rollouts, line-search candidates): `vmap_lanes(fn, devices)` is
   `jax.vmap(fn)` with the lane axis constrained to the mesh (`NamedSharding`). XLA's partitioner
   then places the rollouts on every device and turns the reductions that follow them (the means

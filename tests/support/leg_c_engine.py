@@ -2,7 +2,7 @@
 
 `mujoco.mj_step` and a backend's step (`mjx.step`, or the fused physics) run the model of
 `mjx_physics.load_mj_model` from the same (qpos, qvel) under the same ctrl sequence; comparing the
-trajectories checks the port and the solver budget (tests/test_leg_c_engine.py,
+trajectories checks the port and the solver budget (tests/envs/leg/test_leg_c_engine.py,
 experiments/validate_leg.py, experiments/bench_env.py). Host-side numpy, float64.
 """
 

@@ -8,8 +8,9 @@ soft-contact step for a fixed planar chain at kernel-launch latency, so this mod
 one model out by hand as scalar arithmetic per lane, which XLA fuses into few kernels.
 
 It is MJX's step for this model, term by term (the oracle: mujoco/mjx/_src/smooth.py,
-constraint.py, solver.py, forward.py, collision_primitive.py; tests/test_leg_fused.py checks it
-per step against MJX with a converged solver, and along trajectories against MuJoCo's C engine):
+constraint.py, solver.py, forward.py, collision_primitive.py; tests/envs/leg/test_leg_fused.py
+checks it per step against MJX with a converged solver, and along trajectories against MuJoCo's C
+engine):
 * kinematics of the slider-hip-knee chain in the x-z plane (both hinge axes are −y; qpos is
   (hip height, θ_hip, θ_knee): the thigh points at angle θ_hip, the shank at θ_hip + θ_knee);
 * the joint-space mass matrix: the links' centres of mass lie on their joint axes (§6.1), so

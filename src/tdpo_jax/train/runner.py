@@ -6,7 +6,7 @@ Chunk sizes: a fixed size if the caller gives one; otherwise one iteration first
 progress line comes one iteration after the compile), then the power of two whose run takes about
 `target_s` at the first chunk's rate, and what is left over runs on sizes already compiled: two
 compiles at most.
-On CPU a run's numbers do not depend on how it is cut into chunks (tests/test_runs.py checks it
+On CPU a run's numbers do not depend on how it is cut into chunks (tests/runs/test_runs.py checks it
 bit for bit), so a resumed run that is cut differently still matches an uninterrupted one.
 """
 

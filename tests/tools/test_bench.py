@@ -2,10 +2,9 @@
 
 import json
 import math
-import subprocess
-import sys
 
 import pytest
+from support.cli import run_module
 
 from tdpo_jax.bench import BenchSettings, format_tables, run_bench, solver_settings
 
@@ -48,10 +47,7 @@ def test_bench_measures_every_section(result):
 
 
 def test_bench_cli_rejects_bad_input():
-    run = subprocess.run(
-        [sys.executable, "-m", "tdpo_jax.bench", "--envs", "nope", "--lanes", "0"],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    run = run_module("tdpo_jax.bench", "--envs", "nope", "--lanes", "0", timeout=120)
     assert run.returncode == 2
     assert "unknown env(s) ['nope']" in run.stderr and "'lanes': 0" in run.stderr
 
@@ -70,11 +66,9 @@ def test_solver_settings_keep_mujocos_loop_for_default():
 
 
 def test_bench_cli_rejects_a_bad_env_option():
-    run = subprocess.run(
-        [sys.executable, "-m", "tdpo_jax.bench", "--envs", "leg", "--env-option",
-         "solver_loop=fast"],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    run = run_module(
+        "tdpo_jax.bench", "--envs", "leg", "--env-option", "solver_loop=fast", timeout=120
+    )
     assert run.returncode == 2
     assert "solver_loop must be 'while' or 'fixed', got 'fast'" in run.stderr
 

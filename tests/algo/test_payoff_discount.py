@@ -4,7 +4,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from smooth_env import SmoothOscillator
+from support.settings import SMALL
+from support.toy_envs import SmoothOscillator
 
 from tdpo_jax import envs
 from tdpo_jax.config import for_env
@@ -14,8 +15,7 @@ from tdpo_jax.policy import init_policy
 from tdpo_jax.rollout import rollout
 
 # No line search and a short CG: the logged payoff does not depend on them, and it compiles fast.
-SMALL = dict(num_pairs=8, window=2, line_search=False, cg_max_iterations=2,
-             init_exploration_std=0.3, wasserstein_coef=1.0, trust_region_radius=100.0)  # fmt: skip
+FAST = {**SMALL, "line_search": False, "cg_max_iterations": 2}
 
 
 def first_metrics(env, discounts, **settings):
@@ -35,8 +35,8 @@ def test_logged_payoff_uses_the_payoff_discount_not_the_training_one():
         env = SmoothOscillator(horizon=15, fixed_init=False)
         # The base rollouts do not depend on γ (greedy, same reset keys), so training at 0.9 and
         # logging at 0.97 must log exactly what training and logging at 0.97 logs.
-        (mixed,) = first_metrics(env, [0.9], **SMALL, payoff_discount=0.97)
-        plain, other = first_metrics(env, [0.97, 0.9], **SMALL)
+        (mixed,) = first_metrics(env, [0.9], **FAST, payoff_discount=0.97)
+        plain, other = first_metrics(env, [0.97, 0.9], **FAST)
         np.testing.assert_allclose(mixed.normalized_payoff, plain.normalized_payoff, rtol=1e-12)
         assert abs(float(mixed.normalized_payoff - other.normalized_payoff)) > 1e-3
         # ... while the advantages are the training γ's.

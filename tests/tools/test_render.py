@@ -5,14 +5,14 @@ for the module; its compile is most of this file's time.
 """
 
 import json
-from pathlib import Path
 
 import imageio.v3 as iio
 import jax
 import mujoco
 import numpy as np
 import pytest
-from smooth_env import SmoothOscillator
+from support import REFERENCE_AGENTS
+from support.toy_envs import SmoothOscillator
 
 from tdpo_jax import envs
 from tdpo_jax.cli import render as render_cli
@@ -33,9 +33,7 @@ from tdpo_jax.render.video import (
     write_video,
 )
 
-FINAL_AGENT = (
-    Path(__file__).parents[1] / "experiments/reference_agents/leg_4khz_step39997440000.npz"
-)
+FINAL_AGENT = REFERENCE_AGENTS / "leg_4khz_step39997440000.npz"
 STEPS = 1600  # 0.4 s at 4 kHz: the fall (contact at ~0.33 s) and the start of the catch
 
 

@@ -1,15 +1,15 @@
-"""sharding.py on one device, and the 8-device checks (tests/sharded_checks.py) in a subprocess."""
+"""sharding.py on one device, and the 8-device checks (sharded_checks.py beside this file) in a
+subprocess."""
 
 import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from support.cli import run_module
 
 from tdpo_jax import counter, sharding
 from tdpo_jax.config import for_env
@@ -59,11 +59,9 @@ def test_one_device_is_the_plain_program():
 
 
 def test_sweep_cli_rejects_more_devices_than_there_are():
-    run = subprocess.run(
-        [sys.executable, "-m", "tdpo_jax.sweep", "--env", "pendulum", "--iterations", "1",
-         "--devices", "3"],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    run = run_module(
+        "tdpo_jax.sweep", "--env", "pendulum", "--iterations", "1", "--devices", "3", timeout=120
+    )
     assert run.returncode == 2
     assert "devices=3 but this process has 1 local device(s)" in run.stderr
 
@@ -97,9 +95,6 @@ def test_on_eight_forced_host_devices():
     devices (XLA_FLAGS must be set before jax is imported: its own pytest process)."""
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=8"}
     checks = Path(__file__).parent / "sharded_checks.py"
-    run = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(checks)],
-        capture_output=True, text=True, timeout=900, env=env,
-    )  # fmt: skip
+    run = run_module("pytest", "-q", "-p", "no:cacheprovider", str(checks), env=env, timeout=900)
     assert run.returncode == 0, run.stdout[-6000:] + run.stderr[-3000:]
     assert "5 passed" in run.stdout

@@ -2,7 +2,7 @@
 
 import chex
 import jax
-from smooth_env import SmoothOscillator
+from support.toy_envs import SmoothOscillator
 
 from tdpo_jax.config import for_env
 from tdpo_jax.policy import load_policy, save_policy

@@ -1,22 +1,15 @@
 """The command line as a user runs it: --help, a tiny end-to-end run, clear errors."""
 
+import functools
 import json
-import subprocess
-import sys
 
 import numpy as np
+from support import REPO
+from support.cli import run_module
 
 from tdpo_jax.policy import load_policy
 
-
-def train_cli(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, "-m", "tdpo_jax.train", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=600,
-    )
+train_cli = functools.partial(run_module, "tdpo_jax.train")
 
 
 def test_help_documents_every_option_with_its_default():
@@ -119,9 +112,7 @@ def _cli_uses(path) -> list[str]:
 def test_only_the_cli_parses_argv_or_sets_jax_flags():
     """Library modules (every command's package included) leave argv and JAX flags to
     tdpo_jax/cli/."""
-    from pathlib import Path
-
-    root = Path(__file__).parents[1]
+    root = REPO
     library = [
         path
         for path in [*root.glob("src/tdpo_jax/**/*.py"), *root.glob("envs/**/*.py")]
@@ -137,9 +128,7 @@ def test_only_the_cli_parses_argv_or_sets_jax_flags():
 def test_every_command_package_only_hands_over_to_its_cli_module():
     """`python -m tdpo_jax.<command>` runs <command>/__main__.py, which only calls
     tdpo_jax.cli.<command>.main, and that module parses argv through `cli.parse_args`."""
-    from pathlib import Path
-
-    root = Path(__file__).parents[1] / "src/tdpo_jax"
+    root = REPO / "src/tdpo_jax"
     mains = sorted(root.glob("*/__main__.py"))
     assert {m.parent.name for m in mains} == set(COMMANDS)
     for main in mains:
@@ -153,9 +142,8 @@ def test_no_library_module_imports_the_cli():
     """The CLI is the top of the import graph: only tdpo_jax/cli/ and the __main__ entry points
     may import tdpo_jax.cli."""
     import ast
-    from pathlib import Path
 
-    root = Path(__file__).parents[1]
+    root = REPO
     offenders = []
     for path in [*root.glob("src/tdpo_jax/**/*.py"), *root.glob("envs/**/*.py")]:
         if "cli" in path.relative_to(root).parts or path.name == "__main__.py":

@@ -1,15 +1,15 @@
 """Exported policies run outside Python (gcc, onnxruntime) and give apply_policy's actions."""
 
+import functools
 import json
 import re
-import subprocess
-import sys
 import tempfile
-from pathlib import Path
 
 import jax
 import numpy as np
 import pytest
+from support import REFERENCE_AGENTS
+from support.cli import run_module
 
 from tdpo_jax.export.c import ordered_layers, write_c
 from tdpo_jax.export.check import (
@@ -24,7 +24,7 @@ from tdpo_jax.export.check import (
 from tdpo_jax.export.onnx import write_onnx
 from tdpo_jax.policy import init_policy, load_policy, save_policy
 
-AGENTS = sorted(Path(__file__).parents[1].glob("experiments/reference_agents/*.npz"))
+AGENTS = sorted(REFERENCE_AGENTS.glob("*.npz"))
 
 
 def trained_layout_policy(tmp_path, obs_size, action_size, hidden):
@@ -101,11 +101,7 @@ def test_onnx_export_matches_apply_policy_in_onnxruntime(which, tmp_path):
     assert result["within_tolerance"], result
 
 
-def export_cli(*args, cwd):
-    return subprocess.run(
-        [sys.executable, "-m", "tdpo_jax.export", *args],
-        capture_output=True, text=True, cwd=cwd, timeout=600,
-    )  # fmt: skip
+export_cli = functools.partial(run_module, "tdpo_jax.export")
 
 
 def test_cli_exports_checks_benchmarks_and_rejects_bad_input(tmp_path):

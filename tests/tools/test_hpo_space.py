@@ -3,7 +3,7 @@
 import numpy as np
 import optuna
 import pytest
-from smooth_env import SmoothOscillator
+from support.toy_envs import SmoothOscillator
 
 from tdpo_jax import envs
 from tdpo_jax.config import for_env

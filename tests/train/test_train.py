@@ -4,21 +4,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from smooth_env import SmoothOscillator
+from support.settings import SMALL
+from support.toy_envs import SmoothOscillator
 
 from tdpo_jax import counter
 from tdpo_jax.config import for_env
 from tdpo_jax.iteration import init_train_state, steps_per_iteration
 from tdpo_jax.train import fit, make_chunk, make_train
-
-SMALL = dict(
-    num_pairs=8,
-    window=2,
-    line_search_states=3,
-    init_exploration_std=0.3,
-    wasserstein_coef=1.0,
-    trust_region_radius=100.0,
-)
 
 
 class CountingEnv(SmoothOscillator):
@@ -63,9 +55,9 @@ def test_fit_compiles_one_chunk_and_counts_steps(tmp_path):
     assert sum("compiled" in line for line in lines) == 1
     assert [row["iteration"] for row in rows] == [1, 2, 3, 4, 5, 6]
     per_iteration = steps_per_iteration(config, env.action_size)
-    assert per_iteration == (2 * 8 + 9 * 3) * 10
+    assert per_iteration == (2 * 4 + 9 * 2) * 10  # SMALL: N = 4 pairs, 2 line-search states
     assert counter.to_int(state.env_steps) == 6 * per_iteration
-    assert counter.to_int(state.counted_steps) == 6 * 8 * 10
+    assert counter.to_int(state.counted_steps) == 6 * 4 * 10
     assert len((tmp_path / "m.jsonl").read_text().splitlines()) == 6
 
 
@@ -128,9 +120,9 @@ def test_shared_base_training_counts_its_rollouts(tmp_path):
     env = SmoothOscillator(horizon=10, fixed_init=False)
     config, hparams = for_env(env, branches_per_base=2, **SMALL)
     state, rows = fit(env, config, hparams, jax.random.PRNGKey(0), 2, log=lambda _: None)
-    assert steps_per_iteration(config, env.action_size) == (8 + 4 + 9 * 3) * 10
+    assert steps_per_iteration(config, env.action_size) == (4 + 2 + 9 * 2) * 10
     assert counter.to_int(state.env_steps) == 2 * steps_per_iteration(config, env.action_size)
-    assert counter.to_int(state.counted_steps) == 2 * 4 * 10
+    assert counter.to_int(state.counted_steps) == 2 * 2 * 10
     assert all(np.isfinite(row["normalized_payoff"]) for row in rows)
 
 

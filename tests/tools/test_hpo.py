@@ -1,17 +1,18 @@
 """The HPO loop: lanes score what a plain fit + evaluate gives, static groups, resume, outputs."""
 
 import dataclasses
+import functools
 import json
 import shlex
-import subprocess
-import sys
 
 import jax
 import numpy as np
 import optuna
 import pytest
 import tyro
-from smooth_env import SmoothOscillator
+from support.cli import run_module
+from support.settings import SMALL
+from support.toy_envs import SmoothOscillator
 
 from tdpo_jax.cli.train import train_args_class
 from tdpo_jax.config import for_env
@@ -19,16 +20,11 @@ from tdpo_jax.evaluate import evaluate_policy
 from tdpo_jax.hpo import Lanes, SearchSettings, counted_trials, open_study, run_search
 from tdpo_jax.train import fit
 
-SMALL = dict(
-    num_pairs=4, line_search_states=2, init_exploration_std=0.3, wasserstein_coef=1.0,
-    trust_region_radius=100.0,
-)  # fmt: skip
-
 
 def settings(**changes):
     base = SearchSettings(
         env="smooth", env_options={}, iterations=2, seeds=1, objective="final", last_k=1,
-        eval_episodes=3, eval_seed=0, eval_discount=None, fixed={**SMALL, "window": 2},
+        eval_episodes=3, eval_seed=0, eval_discount=None, fixed=SMALL,
         space=(), x64=False, trials=4, batch=4,
     )  # fmt: skip
     return dataclasses.replace(base, **changes)
@@ -61,7 +57,7 @@ def test_lane_scores_equal_a_plain_fit_then_evaluate(x64):
 def test_search_groups_static_values_resumes_and_writes_a_train_config(tmp_path):
     env = SmoothOscillator(horizon=12, fixed_init=False)
     storage = f"sqlite:///{tmp_path / 'hpo.db'}"
-    fixed = dict(SMALL)  # window is searched: 10 (the reference default) or 2
+    fixed = {k: v for k, v in SMALL.items() if k != "window"}  # searched: 10 (the default) or 2
     search = settings(
         fixed=fixed, space=("window=2,10", "cg_damping=0:4"), out_dir=tmp_path / "out"
     )
@@ -112,11 +108,7 @@ def test_interrupted_trial_is_failed_and_asked_again(tmp_path):
     assert counted_trials(study) == 0  # a cut-off trial does not count towards --trials
 
 
-def hpo_cli(*args, cwd):
-    return subprocess.run(
-        [sys.executable, "-m", "tdpo_jax.hpo", *args],
-        capture_output=True, text=True, cwd=cwd, timeout=600,
-    )  # fmt: skip
+hpo_cli = functools.partial(run_module, "tdpo_jax.hpo")
 
 
 def test_cli_runs_a_tiny_search_and_rejects_bad_input(tmp_path):

@@ -11,13 +11,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from smooth_env import SmoothOscillator
+from support.settings import SMALL
+from support.toy_envs import SmoothOscillator
 
 from tdpo_jax.config import for_env
 from tdpo_jax.iteration import IterationMetrics, steps_per_iteration
 from tdpo_jax.train import fit, make_train, sinks
-
-SMALL = dict(num_pairs=4, window=2, line_search_states=2, init_exploration_std=0.3)
 
 
 @pytest.fixture(scope="module")

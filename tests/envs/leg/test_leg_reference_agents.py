@@ -11,17 +11,16 @@ the velocity (−3.1), torque-smoothness (−1.9) and foot-offset (−1.6) terms
 (experiments/results/validate_leg.json).
 """
 
-from pathlib import Path
-
 import jax
 import jax.numpy as jnp
 import pytest
+from support import REFERENCE_AGENTS
 
 from tdpo_jax import envs
 from tdpo_jax.evaluate import evaluate_policy
 from tdpo_jax.policy import load_policy
 
-AGENTS = Path(__file__).resolve().parents[1] / "experiments" / "reference_agents"
+AGENTS = REFERENCE_AGENTS
 EPISODES = 8
 BANDS = {
     "leg_4khz_step39997440000": (-7.1 - 4.0, -7.1 + 4.0),

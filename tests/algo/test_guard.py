@@ -5,14 +5,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from smooth_env import SmoothOscillator
+from support.settings import SMALL
+from support.toy_envs import SmoothOscillator
 
 from tdpo_jax import guard
 from tdpo_jax.config import HParams, for_env
 from tdpo_jax.iteration import init_train_state, make_iteration
 from tdpo_jax.train import NonFiniteError, fit
-
-SMALL = dict(num_pairs=4, window=2, line_search_states=2, init_exploration_std=0.3)
 
 
 class NaNOscillator(SmoothOscillator):

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from jax.flatten_util import ravel_pytree
-from smooth_env import SmoothOscillator
+from support.toy_envs import SmoothOscillator
 
 from tdpo_jax.config import for_env
 from tdpo_jax.line_search import line_search, select_coefficient

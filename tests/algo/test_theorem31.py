@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import pytest
 from jax.flatten_util import ravel_pytree
-from smooth_env import SmoothOscillator
+from support.toy_envs import SmoothOscillator
 
 from tdpo_jax.config import for_env
 from tdpo_jax.policy import init_policy

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from brax.envs.base import Env, State
+from support.toy_envs import Integrator
 
 from tdpo_jax import envs
 from tdpo_jax.baselines.common import MethodRun
@@ -32,39 +32,6 @@ def _one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(threads)
-
-
-class Integrator(Env):
-    """Easy env for short trainings: x' = x + 0.2u, reward −(x − 0.5)², x₀ ~ U[−1, 1], T = 20.
-
-    Holding u = 0 scores ≈ −0.58; steering to 0.5 within a few steps scores ≈ −0.1.
-    """
-
-    horizon = 20
-
-    def reset(self, rng: jax.Array) -> State:
-        x = jax.random.uniform(rng, (1,), minval=-1.0, maxval=1.0)
-        zero = jnp.zeros(())
-        return State((x, jnp.zeros((), jnp.int32)), x, zero, zero, {}, {})
-
-    def step(self, state: State, action: jax.Array) -> State:
-        x, t = state.pipeline_state
-        reward = -jnp.sum((x - 0.5) ** 2)
-        x = x + 0.2 * jnp.clip(action, -1.0, 1.0)
-        done = (t + 1 >= self.horizon).astype(x.dtype)
-        return state.replace(pipeline_state=(x, t + 1), obs=x, reward=reward, done=done)
-
-    @property
-    def observation_size(self) -> int:
-        return 1
-
-    @property
-    def action_size(self) -> int:
-        return 1
-
-    @property
-    def backend(self) -> str:
-        return "jax"
 
 
 def _random_policy(obs_size: int, action_size: int, seed: int = 3):

@@ -18,7 +18,7 @@ import chex
 import jax
 import numpy as np
 import pytest
-from smooth_env import SmoothOscillator
+from support.toy_envs import SmoothOscillator
 
 from tdpo_jax.config import for_env
 from tdpo_jax.iteration import steps_per_iteration

@@ -3,14 +3,13 @@
 The sizes go in papermill-style: a cell right after the one tagged "parameters" overrides them.
 """
 
-from pathlib import Path
-
 import pytest
+from support import REPO
 
 nbformat = pytest.importorskip("nbformat", reason="the test extra installs nbformat")
 nbclient = pytest.importorskip("nbclient", reason="the test extra installs nbclient")
 
-NOTEBOOK = Path(__file__).parents[1] / "examples" / "quickstart.ipynb"
+NOTEBOOK = REPO / "examples" / "quickstart.ipynb"
 SMALL = """
 ITERATIONS = 2
 NUM_PAIRS = 4

@@ -1,7 +1,7 @@
-"""A smooth, deterministic pure-JAX Brax env for tests (no clipping, no wrap-around).
+"""Toy pure-JAX Brax envs for tests: small, deterministic, fast to compile.
 
-Two coupled damped pendulums q ∈ R², torques u ∈ R², explicit Euler; reward −(‖q‖² + 0.1‖v‖² +
-0.01‖u‖²). With `fixed_init` the initial state ignores the key, which Theorem 3.1 needs.
+* `SmoothOscillator`: smooth (no clipping, no wrap-around); the algorithm's tests.
+* `Integrator`: easy to learn in a few thousand steps; the baselines' short trainings.
 """
 
 from __future__ import annotations
@@ -12,6 +12,10 @@ from brax.envs.base import Env, State
 
 
 class SmoothOscillator(Env):
+    """Two coupled damped pendulums q ∈ R², torques u ∈ R², explicit Euler; reward −(‖q‖² +
+    0.1‖v‖² + 0.01‖u‖²). With `fixed_init` the initial state ignores the key, which Theorem 3.1
+    needs."""
+
     def __init__(self, horizon: int = 20, dt: float = 0.05, fixed_init: bool = True):
         self.horizon, self.dt, self.fixed_init = horizon, dt, fixed_init
 
@@ -54,6 +58,39 @@ class SmoothOscillator(Env):
     @property
     def action_size(self) -> int:
         return 2
+
+    @property
+    def backend(self) -> str:
+        return "jax"
+
+
+class Integrator(Env):
+    """Easy env for short trainings: x' = x + 0.2u, reward −(x − 0.5)², x₀ ~ U[−1, 1], T = 20.
+
+    Holding u = 0 scores ≈ −0.58; steering to 0.5 within a few steps scores ≈ −0.1.
+    """
+
+    horizon = 20
+
+    def reset(self, rng: jax.Array) -> State:
+        x = jax.random.uniform(rng, (1,), minval=-1.0, maxval=1.0)
+        zero = jnp.zeros(())
+        return State((x, jnp.zeros((), jnp.int32)), x, zero, zero, {}, {})
+
+    def step(self, state: State, action: jax.Array) -> State:
+        x, t = state.pipeline_state
+        reward = -jnp.sum((x - 0.5) ** 2)
+        x = x + 0.2 * jnp.clip(action, -1.0, 1.0)
+        done = (t + 1 >= self.horizon).astype(x.dtype)
+        return state.replace(pipeline_state=(x, t + 1), obs=x, reward=reward, done=done)
+
+    @property
+    def observation_size(self) -> int:
+        return 1
+
+    @property
+    def action_size(self) -> int:
+        return 1
 
     @property
     def backend(self) -> str:
