@@ -10,7 +10,7 @@ and branch returns, the steps before `done` and the window's observations and ac
 
 The transition is the env's own, in lane form (`tdpo_jax.envs.base.LaneModel`); the reset runs
 outside (vmapped, once). The semantics are `rollout.rollout`'s, lane for lane: that scan is the
-kernel's oracle (tests/test_rollout_kernel.py). On a CPU `interpret=True` runs the same kernel
+kernel's oracle (tests/algo/test_rollout_kernel.py). On a CPU `interpret=True` runs the same kernel
 through XLA (what the tests use); on a GPU the Triton backend compiles it.
 """
 
