@@ -21,9 +21,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from tdpo_jax.baselines.scoring import ScoringSpec, make_scorer
+from tdpo_jax.baselines.scoring import make_scorer
 from tdpo_jax.config import for_env
 from tdpo_jax.iteration import init_train_state
+from tdpo_jax.scoring import Scoring
 from tdpo_jax.surrogate import devine_gradient
 
 
@@ -46,7 +47,7 @@ def main() -> None:
     direction = direction / jnp.linalg.norm(direction)
     random = jax.random.normal(jax.random.PRNGKey(7), flat.shape)
     random = random / jnp.linalg.norm(random)
-    score = jax.jit(make_scorer(env, ScoringSpec(horizon=200, discount=0.99, episodes=64, seed=0)))
+    score = jax.jit(make_scorer(env, Scoring(horizon=200, discount=0.99, episodes=64, seed=0)))
     payoff = float(score(params, None))
     rows = []
     for eps in (1e-3, 1e-2, 3e-2, 1e-1, 3e-1):

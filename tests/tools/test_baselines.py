@@ -15,9 +15,9 @@ from support.toy_envs import Integrator
 from tdpo_jax import envs
 from tdpo_jax.baselines.common import MethodRun
 from tdpo_jax.baselines.saved_policy import PolicyTransformEnv, identity_transform, squash_action
-from tdpo_jax.baselines.scoring import ScoringSpec, score_once, scoring_spec
-from tdpo_jax.evaluate import env_metric
+from tdpo_jax.baselines.scoring import score_once
 from tdpo_jax.policy import apply_policy, init_policy
+from tdpo_jax.scoring import Scoring, env_metric, scoring_for
 
 pytest.importorskip("rejax")
 pytest.importorskip("sb3_contrib")
@@ -66,7 +66,7 @@ def test_saved_policy_scores_the_same_in_evaluate(tmp_path):
     from tdpo_jax.cli.evaluate import main as evaluate_main
 
     env = envs.make("pendulum")
-    spec = ScoringSpec(horizon=200, discount=0.99, episodes=8, seed=5)
+    spec = Scoring(horizon=200, discount=0.99, episodes=8, seed=5)
     transform = identity_transform(3, 1, 2.0)._replace(squash="clip")
     run = MethodRun(
         method="td3", seed=0, env_steps=0, final_payoff=0.0, curve_env_steps=[0],
@@ -180,7 +180,7 @@ def test_short_training_improves_on_an_easy_env(method, steps, tmp_path):
     from tdpo_jax.compare import CompareArgs, run_method
 
     env = Integrator()
-    spec = ScoringSpec(horizon=20, discount=0.95, episodes=32, seed=0)
+    spec = Scoring(horizon=20, discount=0.95, episodes=32, seed=0)
     args = CompareArgs(env="smooth", seeds=2, env_steps=steps, num_evals=2, out=tmp_path)
     settings = {
         "tdpo": {"num_pairs": 32, "window": 2, "horizon": 20, "discount": 0.95,
@@ -196,8 +196,8 @@ def test_short_training_improves_on_an_easy_env(method, steps, tmp_path):
         np.testing.assert_allclose(rescored, run.final_payoff, rtol=1e-5, atol=1e-6)
 
 
-def test_scoring_spec_uses_the_env_config_discount():
-    spec = scoring_spec(envs.make("pendulum_25x"))
+def test_scoring_uses_the_env_metric_discount():
+    spec = scoring_for(envs.make("pendulum_25x"))
     assert (spec.horizon, spec.discount) == (5000, 0.9996)
 
 
@@ -207,9 +207,9 @@ def test_scoring_spec_uses_the_env_config_discount():
 )
 def test_compare_scores_at_the_env_metric_not_the_tdpo_training_discount(name):
     # The stand-up pendulums train TDPO at 1 − dt/τ and are scored at Table 3's γ: every method
-    # of `compare` must be scored at the latter (evaluate.env_metric), whatever TDPO trains with.
+    # of `compare` must be scored at the latter (scoring.env_metric), whatever TDPO trains with.
     env = envs.make(name)
-    spec = scoring_spec(env)
+    spec = scoring_for(env)
     assert (spec.horizon, spec.discount) == pytest.approx(env_metric(env))
     assert spec.discount == env.config.discount
 
@@ -219,7 +219,7 @@ def test_compare_trains_tdpo_on_a_brax_task_at_its_scored_horizon_and_discount(t
     from tdpo_jax.compare import CompareArgs, run_method
 
     env = Integrator()
-    spec = ScoringSpec(horizon=20, discount=0.95, episodes=8, seed=0)
+    spec = Scoring(horizon=20, discount=0.95, episodes=8, seed=0)
     args = CompareArgs(env="brax:integrator", seeds=1, env_steps=4_000, num_evals=1, out=tmp_path)
     small = {"num_pairs": 8, "window": 2, "line_search": False}
     (run,) = run_method("tdpo", env, args, spec, small)

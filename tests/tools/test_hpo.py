@@ -14,10 +14,12 @@ from support.cli import run_module
 from support.settings import SMALL
 from support.toy_envs import SmoothOscillator
 
+from tdpo_jax import envs
 from tdpo_jax.cli.train import train_args_class
 from tdpo_jax.config import for_env
 from tdpo_jax.evaluate import evaluate_policy
-from tdpo_jax.hpo import Lanes, SearchSettings, counted_trials, open_study, run_search
+from tdpo_jax.hpo import Lanes, SearchSettings, counted_trials, open_study, run_search, scoring
+from tdpo_jax.scoring import env_metric
 from tdpo_jax.train import fit
 
 
@@ -52,6 +54,39 @@ def test_lane_scores_equal_a_plain_fit_then_evaluate(x64):
         expected.append(stats["normalized_discounted_payoff"])
     np.testing.assert_allclose(arrays["scores"][1, 1], expected, rtol=1e-9)
     assert not np.allclose(arrays["scores"][0, 1], arrays["scores"][1, 1])  # λ matters
+
+
+class ScoredAtOtherDiscount(SmoothOscillator):
+    """Trains at γ = 0.95 and is scored at 0.99, as the stand-up pendulums."""
+
+    @property
+    def tdpo_defaults(self) -> dict:
+        return {**super().tdpo_defaults, "payoff_discount": 0.99}
+
+
+def test_the_objective_scores_at_the_env_metric_not_the_training_discount(x64):
+    # `pendulum` trains at 0.95; evaluate and compare score it at Table 3's 0.99, and so must
+    # the search (it scored at the training discount once).
+    pendulum = envs.make("pendulum")
+    assert for_env(pendulum)[1].discount == 0.95
+    assert scoring(pendulum, settings(env="pendulum")).discount == env_metric(pendulum)[1] == 0.99
+    assert scoring(pendulum, settings(env="pendulum", eval_discount=0.9)).discount == 0.9
+    # A lane's score is evaluate's at the env's metric, not at the γ the lane trains with.
+    env = ScoredAtOtherDiscount(horizon=10, fixed_init=False)
+    config, base = for_env(env, **SMALL)
+    arrays = Lanes(env, settings()).run(config, [{}], base)
+    state, _ = fit(config=config, env=env, hparams=base, key=jax.random.PRNGKey(0),
+                   num_iterations=2, log=lambda _: None)  # fmt: skip
+    at = {
+        discount: evaluate_policy(env, state.params, jax.random.PRNGKey(0), 3, 10, discount)
+        for discount in (0.99, 0.95)
+    }
+    np.testing.assert_allclose(
+        arrays["scores"][0, 0, -1], at[0.99]["normalized_discounted_payoff"], rtol=1e-9
+    )
+    assert not np.isclose(
+        at[0.99]["normalized_discounted_payoff"], at[0.95]["normalized_discounted_payoff"]
+    )
 
 
 def test_search_groups_static_values_resumes_and_writes_a_train_config(tmp_path):

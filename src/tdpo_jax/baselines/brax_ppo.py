@@ -30,8 +30,9 @@ from tdpo_jax.baselines.common import (
     params_from_layers,
 )
 from tdpo_jax.baselines.saved_policy import PolicyTransform, PolicyTransformEnv, identity_transform
-from tdpo_jax.baselines.scoring import ScoringSpec, action_bound, make_scorer, transform_arrays
+from tdpo_jax.baselines.scoring import action_bound, make_scorer, transform_arrays
 from tdpo_jax.policy import Params
+from tdpo_jax.scoring import Scoring
 
 # Library defaults we keep unless a setting overrides them are Brax's; these are the ones we set.
 DEFAULTS: dict[str, Any] = {
@@ -87,7 +88,7 @@ def _network_factory(obs_size: int, action_size: int, **kwargs: Any):
 
 
 def train_brax_ppo(
-    env: Env, seeds: list[int], env_steps: int, spec: ScoringSpec, settings: dict[str, Any],
+    env: Env, seeds: list[int], env_steps: int, spec: Scoring, settings: dict[str, Any],
     num_evals: int, log: Log,
 ) -> list[MethodRun]:  # fmt: skip
     """One Brax PPO per seed for `env_steps` steps, scored with our metric `num_evals` times."""

@@ -30,8 +30,9 @@ from tdpo_jax.baselines.common import (
     vmapped_runs,
 )
 from tdpo_jax.baselines.saved_policy import PolicyTransformEnv, identity_transform
-from tdpo_jax.baselines.scoring import ScoringSpec, action_bound, make_scorer, transform_arrays
+from tdpo_jax.baselines.scoring import action_bound, make_scorer, transform_arrays
 from tdpo_jax.policy import Params
+from tdpo_jax.scoring import Scoring
 
 # Table 3 (1x) where it gives a value, rejax's defaults otherwise. num_envs 4 = Table 3's workers.
 # TD3's update-to-data ratio is num_epochs / num_envs gradient steps per env step (Table 3's
@@ -108,7 +109,7 @@ def make_algo(method: str, env: Env, horizon: int, chunk_steps: int, settings: d
 
 
 def train_rejax(
-    method: str, env: Env, seeds: list[int], env_steps: int, spec: ScoringSpec,
+    method: str, env: Env, seeds: list[int], env_steps: int, spec: Scoring,
     settings: dict[str, Any], num_evals: int, log: Log,
 ) -> list[MethodRun]:  # fmt: skip
     """Trains `method` ('td3' or 'ppo') on all seeds at once; scores after every chunk."""

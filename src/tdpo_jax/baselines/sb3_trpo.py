@@ -17,8 +17,9 @@ from brax.envs.base import Env
 
 from tdpo_jax.baselines.common import Log, MethodRun, layers_of, paper_init, params_from_layers
 from tdpo_jax.baselines.saved_policy import identity_transform
-from tdpo_jax.baselines.scoring import ScoringSpec, action_bound, make_scorer, transform_arrays
+from tdpo_jax.baselines.scoring import action_bound, make_scorer, transform_arrays
 from tdpo_jax.policy import Params
+from tdpo_jax.scoring import Scoring
 
 # Table 3 (1x) where it gives a value, sb3-contrib's defaults otherwise. 64 envs × 16 steps =
 # Table 3's sampling batch 1024 (more envs than its 4 workers: sb3 pays a Python round trip per
@@ -58,7 +59,7 @@ def _set_paper_init(policy: Any, key: jax.Array, obs_size: int, act: int) -> Non
 
 
 def train_sb3_trpo(
-    env: Env, seeds: list[int], env_steps: int, spec: ScoringSpec, settings: dict[str, Any],
+    env: Env, seeds: list[int], env_steps: int, spec: Scoring, settings: dict[str, Any],
     num_evals: int, log: Log,
 ) -> list[MethodRun]:  # fmt: skip
     """One sb3-contrib TRPO per seed for `env_steps` steps, scored `num_evals` times."""

@@ -1,50 +1,21 @@
-"""The one score every method gets: `tdpo_jax.evaluate`'s normalised discounted payoff.
+"""The baselines' side of the one score (`tdpo_jax.scoring`): policies with a transform.
 
-(1−γ)/(1−γ^T) · mean_i Σ_{t<T} γ^t r_t of the greedy (deterministic) policy from the reset keys
-`jax.random.split(PRNGKey(seed), episodes)`: the same fixed initial states for TDPO and every
-baseline, and the same numbers as `python -m tdpo_jax.evaluate --seed S --episodes N`.
+A baseline's policy acts through an action squash and scale and an observation normalisation
+(`saved_policy.PolicyTransform`); `make_scorer` scores it with `tdpo_jax.scoring.score` on the env
+wrapped in that transform, so TDPO and every baseline get the same number as
+`python -m tdpo_jax.evaluate --seed S --episodes N`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 from brax.envs.base import Env
 
 from tdpo_jax.baselines.saved_policy import PolicyTransform, PolicyTransformEnv
-from tdpo_jax.iteration import normalizer
 from tdpo_jax.policy import Params
-from tdpo_jax.rollout import rollout
-
-
-class ScoringSpec(NamedTuple):
-    """What a score means: horizon T, discount γ and the fixed initial states."""
-
-    horizon: int
-    discount: float
-    episodes: int = 64
-    seed: int = 0
-
-
-def scoring_spec(env: Env, episodes: int = 64, seed: int = 0, **overrides: float) -> ScoringSpec:
-    """T and γ of the env's own comparison setting.
-
-    γ is the env config's `discount` where it has one (Table 3's γ, which the baselines train
-    with and payoffs are compared at) rather than a TDPO training default that may differ.
-
-    Raises:
-      ValueError: the env names no horizon or discount and none is passed.
-    """
-    defaults = getattr(env, "tdpo_defaults", {})
-    config_discount = getattr(getattr(env, "config", None), "discount", None)
-    horizon = overrides.get("horizon") or defaults.get("horizon")
-    discount = overrides.get("discount") or config_discount or defaults.get("discount")
-    if horizon is None or discount is None:
-        raise ValueError(f"{type(env).__name__} names no horizon/discount: pass both")
-    return ScoringSpec(int(horizon), float(discount), episodes, seed)
+from tdpo_jax.scoring import Scoring, score
 
 
 def action_bound(env: Env) -> float:
@@ -56,35 +27,27 @@ def action_bound(env: Env) -> float:
 
 
 def make_scorer(
-    env: Env, spec: ScoringSpec, squash: str | None = None
+    env: Env, spec: Scoring, squash: str | None = None
 ) -> Callable[[Params, tuple | None], jax.Array]:
     """A pure `score(params, arrays) -> []`: jit it, vmap it over seeds.
 
     Args:
       env: the env as given (actions in env units).
-      spec: horizon, γ and the fixed initial states.
+      spec: horizon, γ and the fixed initial states (`tdpo_jax.scoring.scoring_for`).
       squash: None scores a raw TDPO policy; otherwise the static part of a `PolicyTransform`,
         whose arrays `(action_scale, obs_mean, obs_std)` are then `score`'s second argument
         (traced, so a normaliser that changes during training does not recompile).
     """
-    keys = jax.random.split(jax.random.PRNGKey(spec.seed), spec.episodes)
 
-    def score(params: Params, arrays: tuple | None = None) -> jax.Array:
+    def scorer(params: Params, arrays: tuple | None = None) -> jax.Array:
         if (squash is None) != (arrays is None):
             raise ValueError(f"squash={squash!r} needs transform arrays, and only then")
         scored = (
             env if squash is None else PolicyTransformEnv(env, PolicyTransform(squash, *arrays))
         )
+        return score(scored, params, spec)
 
-        def one(key: jax.Array) -> jax.Array:
-            result = rollout(scored, params, key, horizon=spec.horizon, discount=spec.discount)
-            return result.discounted_return
-
-        returns = jax.vmap(one)(keys)
-        scale = normalizer(jnp.asarray(spec.discount, returns.dtype), spec.horizon)
-        return scale * jnp.mean(returns)
-
-    return score
+    return scorer
 
 
 def transform_arrays(transform: PolicyTransform) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -92,10 +55,8 @@ def transform_arrays(transform: PolicyTransform) -> tuple[jax.Array, jax.Array, 
     return transform.action_scale, transform.obs_mean, transform.obs_std
 
 
-def score_once(
-    env: Env, spec: ScoringSpec, params: Params, transform: PolicyTransform | None
-) -> float:
+def score_once(env: Env, spec: Scoring, params: Params, transform: PolicyTransform | None) -> float:
     """Host helper: one final policy's score (compiles once per call)."""
-    score = make_scorer(env, spec, None if transform is None else transform.squash)
+    scorer = make_scorer(env, spec, None if transform is None else transform.squash)
     arrays = None if transform is None else transform_arrays(transform)
-    return float(jax.jit(score)(params, arrays))
+    return float(jax.jit(scorer)(params, arrays))

@@ -19,15 +19,16 @@ from brax.envs.base import Env
 
 from tdpo_jax import counter
 from tdpo_jax.baselines.common import Log, MethodRun, vmapped_runs
-from tdpo_jax.baselines.scoring import ScoringSpec, make_scorer
+from tdpo_jax.baselines.scoring import make_scorer
 from tdpo_jax.config import HParams, for_env
 from tdpo_jax.iteration import init_train_state, steps_per_iteration
 from tdpo_jax.policy import Params
+from tdpo_jax.scoring import Scoring
 from tdpo_jax.train import make_chunk
 
 
 def train_tdpo(
-    env: Env, seeds: list[int], env_steps: int, spec: ScoringSpec, settings: dict[str, Any],
+    env: Env, seeds: list[int], env_steps: int, spec: Scoring, settings: dict[str, Any],
     num_evals: int, log: Log,
 ) -> list[MethodRun]:  # fmt: skip
     """TDPO on all `seeds` at once for at most `env_steps` env steps each."""

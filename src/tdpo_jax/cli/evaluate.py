@@ -25,7 +25,7 @@ class EvaluateArgs:
     horizon: int | None = None
     """Rollout length T (default: the env's tdpo_defaults['horizon'])."""
     discount: float | None = None
-    """Discount γ of the payoff (default: the env's metric, `tdpo_jax.evaluate.env_metric`: its
+    """Discount γ of the payoff (default: the env's metric, `tdpo_jax.scoring.env_metric`: its
     tdpo_defaults' payoff_discount, else discount)."""
     json: Path | None = None
     """Write the results as JSON here."""
@@ -54,15 +54,11 @@ def _run(args: EvaluateArgs) -> dict[str, Any]:
     import jax.numpy as jnp
 
     from tdpo_jax import envs
-    from tdpo_jax.evaluate import (
-        check_policy_fits,
-        evaluate_policy,
-        horizon_and_discount,
-        load_for_env,
-        plot_episode,
-    )
+    from tdpo_jax.evaluate import evaluate_policy, load_for_env, plot_episode
     from tdpo_jax.files import write_atomic
+    from tdpo_jax.policy import check_policy_fits
     from tdpo_jax.rundir.directory import check_output_file
+    from tdpo_jax.scoring import scoring_for
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be ≥ 1, got {args.episodes}")
@@ -73,16 +69,18 @@ def _run(args: EvaluateArgs) -> dict[str, Any]:
         raise FileNotFoundError(f"policy file {str(args.policy)!r} does not exist")
     env = envs.make(args.env, **parse_env_options(args.env_option))
     params, env = load_for_env(args.policy, env, args.policy_kind)
-    check_policy_fits(params, env, args.env)
-    horizon, discount = horizon_and_discount(env, args.horizon, args.discount, args.env)
+    check_policy_fits(params, env.observation_size, env.action_size, args.env)
+    scoring = scoring_for(env, args.episodes, args.seed, args.horizon, args.discount, args.env)
     dtype = jnp.zeros(()).dtype
     params = jax.tree.map(lambda x: x.astype(dtype), params)
     key = jax.random.PRNGKey(args.seed)
     results: dict[str, Any] = {"env": args.env, "policy": str(args.policy), "seed": args.seed}
-    results.update(evaluate_policy(env, params, key, args.episodes, horizon, discount))
+    results.update(
+        evaluate_policy(env, params, key, scoring.episodes, scoring.horizon, scoring.discount)
+    )
     results["dtype"] = str(dtype)
     if args.json:
         write_atomic(args.json, json.dumps(results, indent=2) + "\n")
     if args.plot:
-        plot_episode(env, params, jax.random.split(key, args.episodes)[0], horizon, args.plot)
+        plot_episode(env, params, scoring.reset_keys()[0], scoring.horizon, args.plot)
     return results

@@ -42,7 +42,8 @@ class HpoArgs:
     eval_seed: int = 0
     """Seed of those states (as `python -m tdpo_jax.evaluate --seed`)."""
     eval_discount: float | None = None
-    """γ of the score (default: the env's)."""
+    """γ of the score (default: the env's payoff metric, as evaluate and compare score:
+    `tdpo_jax.scoring.env_metric`, whatever γ a trial trains at)."""
     storage: Annotated[str | None, tyro.conf.arg(aliases=("--study",))] = None
     """Optuna storage URL, e.g. sqlite:///hpo.db (resumable); default: in memory."""
     study_name: str | None = None

@@ -55,7 +55,8 @@ class CompareArgs:
     horizon: int | None = None
     """Score horizon T (default: the env's)."""
     discount: float | None = None
-    """Score discount γ (default: the env config's Table 3 γ, else its TDPO default)."""
+    """Score discount γ (default: the env's payoff metric, `tdpo_jax.scoring.env_metric`: its
+    tdpo_defaults' payoff_discount, e.g. Table 3's γ, else discount)."""
     option: tuple[str, ...] = ()
     """Method settings as METHOD.KEY=VALUE, e.g. ppo.reward_scaling=0.001 tdpo.discount=0.95."""
     env_option: tuple[str, ...] = ()
@@ -115,7 +116,7 @@ def run_method(method: str, env: Any, args: CompareArgs, spec: Any, options: dic
 def compare(args: CompareArgs) -> list[dict[str, Any]]:
     """Runs every method, writes its JSON files as it finishes, then the plot; returns records."""
     from tdpo_jax.baselines.plot import plot_comparison
-    from tdpo_jax.baselines.scoring import scoring_spec
+    from tdpo_jax.scoring import scoring_for
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     for method in methods:
@@ -124,8 +125,9 @@ def compare(args: CompareArgs) -> list[dict[str, Any]]:
         raise ValueError("--seeds, --env-steps and --num-evals must be ≥ 1")
     options = parse_method_options(args.option, methods)
     env = make_env(args.env, args.env_option)
-    overrides = {k: v for k, v in (("horizon", args.horizon), ("discount", args.discount)) if v}
-    spec = scoring_spec(env, args.episodes, args.eval_seed, **overrides)
+    spec = scoring_for(
+        env, args.episodes, args.eval_seed, args.horizon, args.discount, env_name=args.env
+    )
     extra = {
         "env": args.env,
         "env_options": list(args.env_option),

@@ -3,7 +3,8 @@
 The score is the reference's headline metric, the normalised discounted payoff
 (1−γ)/(1−γ^T) · mean_i Σ_{t<T} γ^t r_t (REFERENCE_TDPO.md §8), over a fixed, seed-determined set
 of initial states: reset keys `jax.random.split(PRNGKey(seed), episodes)`, all episodes in one
-vmapped `rollout`. Optionally writes the numbers as JSON and plots one episode (the first key).
+vmapped `rollout`, at the env's own metric (`tdpo_jax.scoring`, which every tool scores with).
+Optionally writes the numbers as JSON and plots one episode (the first key).
 """
 
 from __future__ import annotations
@@ -17,7 +18,10 @@ import numpy as np
 from brax.envs.base import Env
 
 from tdpo_jax.policy import Params, check_finite, load_policy
-from tdpo_jax.rollout import RolloutResult, record_trajectory, rollout
+from tdpo_jax.rollout import RolloutResult, record_trajectory
+from tdpo_jax.scoring import env_metric, payoff_scale, rollouts
+
+__all__ = ["env_metric", "evaluate_policy", "load_for_env", "plot_episode"]
 
 
 def evaluate_policy(
@@ -49,8 +53,7 @@ def evaluate_policy(
     check_finite(params)  # a NaN policy would score a plausible-looking number on some envs
     keys = jax.random.split(key, episodes)
     result = _batched_rollout(env, horizon, params, keys, discount)
-    # γ = 1 (an undiscounted average) is the limit (1−γ)/(1−γ^T) → 1/T.
-    scale = 1.0 / horizon if discount == 1.0 else (1.0 - discount) / (1.0 - discount**horizon)
+    scale = payoff_scale(discount, horizon)
     per_episode = {
         "normalized_discounted_payoff": scale * np.asarray(result.discounted_return, np.float64),
         "undiscounted_return": np.asarray(result.undiscounted_return, np.float64),
@@ -65,22 +68,12 @@ def evaluate_policy(
     return stats
 
 
-def env_metric(env: Env) -> tuple[int | None, float | None]:
-    """(T, γ) of an env's own payoff metric, from its `tdpo_defaults` (None where it has none).
-
-    γ is `payoff_discount` where the env trains with another discount than it is scored with (the
-    stand-up pendulums train at 0.95 and are scored at Table 3's 0.99), else `discount`.
-    """
-    defaults = getattr(env, "tdpo_defaults", {})
-    return defaults.get("horizon"), defaults.get("payoff_discount", defaults.get("discount"))
-
-
 @functools.partial(jax.jit, static_argnums=(0, 1))
 def _batched_rollout(
     env: Env, horizon: int, params: Params, keys: jax.Array, discount: jax.Array
 ) -> RolloutResult:
     # params and γ are traced, so evaluating another policy on the same env reuses the compile.
-    return jax.vmap(lambda k: rollout(env, params, k, horizon=horizon, discount=discount))(keys)
+    return rollouts(env, params, keys, horizon, discount)
 
 
 def plot_episode(env: Env, params: Params, key: jax.Array, horizon: int, path: str | Path) -> Path:
@@ -153,31 +146,6 @@ def _generic_figure(plt: Any, time: np.ndarray, obs: np.ndarray, actions, reward
     for ax in axes[:2]:
         ax.legend(fontsize=7)
     return fig
-
-
-def check_policy_fits(params: Params, env: Env, env_name: str = "the env") -> None:
-    """Raises ValueError unless the policy maps the env's observation size to its action size."""
-    from tdpo_jax.policy import check_policy_fits as check_shapes
-
-    check_shapes(params, env.observation_size, env.action_size, env_name)
-
-
-def horizon_and_discount(
-    env: Env, horizon: int | None, discount: float | None, env_name: str = "the env"
-) -> tuple[int, float]:
-    """The given horizon and discount, else the env's own metric (`env_metric`); checked.
-
-    Raises:
-      ValueError: neither given nor in the env's defaults, or out of range.
-    """
-    metric_horizon, metric_discount = env_metric(env)
-    horizon = horizon or metric_horizon
-    discount = discount if discount is not None else metric_discount
-    if horizon is None or discount is None:
-        raise ValueError(f"{env_name} has no tdpo_defaults: pass --horizon and --discount")
-    if horizon < 1 or not 0.0 < discount <= 1.0:
-        raise ValueError(f"need horizon ≥ 1 and 0 < discount ≤ 1, got {horizon}, {discount}")
-    return horizon, discount
 
 
 def load_for_env(path: str | Path, env: Env, kind: str = "auto") -> tuple[Params, Env]:

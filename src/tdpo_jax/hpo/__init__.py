@@ -33,7 +33,8 @@ from tdpo_jax.config import HParams, TDPOConfig, for_env
 from tdpo_jax.hpo import report as hpo_report
 from tdpo_jax.hpo import space as hpo_space
 from tdpo_jax.hpo.settings import SearchSettings
-from tdpo_jax.hpo.trial import Scoring, make_trial
+from tdpo_jax.hpo.trial import make_trial
+from tdpo_jax.scoring import Scoring, scoring_for
 from tdpo_jax.sweep import stack_lanes
 
 try:
@@ -56,12 +57,13 @@ def dimensions(env: Env, settings: SearchSettings) -> list[hpo_space.Dimension]:
 
 
 def scoring(env: Env, settings: SearchSettings) -> Scoring:
-    """The objective's scoring rollouts: the env's horizon and (unless set) discount."""
-    config, hparams = for_env(env)
-    discount = hparams.discount if settings.eval_discount is None else settings.eval_discount
-    return Scoring(
-        settings.eval_episodes, settings.eval_seed, config.horizon, discount, settings.last_k
-    )
+    """The objective's scoring rollouts: the env's metric (its horizon and, unless
+    `eval_discount` is set, its payoff discount: `tdpo_jax.scoring.env_metric`), as evaluate and
+    compare score, whatever discount a trial trains at."""
+    return scoring_for(
+        env, settings.eval_episodes, settings.eval_seed, discount=settings.eval_discount,
+        env_name=settings.env,
+    )  # fmt: skip
 
 
 def open_study(
@@ -129,7 +131,10 @@ class Lanes:
         cache_key = (config, len(points))
         if cache_key not in self.compiled:
             start = time.perf_counter()
-            trial = jax.vmap(make_trial(self.env, config, self.settings.iterations, self.scoring))
+            trial = make_trial(
+                self.env, config, self.settings.iterations, self.scoring, self.settings.last_k
+            )
+            trial = jax.vmap(trial)
             program = sharding.shard_lanes(trial, self.mesh).lower(*lanes).compile()
             self.compiled[cache_key] = program
             self.compile_s += time.perf_counter() - start

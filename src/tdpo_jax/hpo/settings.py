@@ -32,7 +32,7 @@ class SearchSettings:
     last_k: int  # scored iterations of 'best_last_k' (1 for 'final')
     eval_episodes: int
     eval_seed: int
-    eval_discount: float | None  # None: the env's discount
+    eval_discount: float | None  # None: the env's payoff metric (tdpo_jax.scoring)
     fixed: dict[str, Any]  # TDPO settings shared by every trial (--set)
     space: tuple[str, ...]  # dimension specs; () is `hpo.space.default_space`
     x64: bool

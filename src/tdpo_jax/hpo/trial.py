@@ -4,7 +4,8 @@ The objective has to compare trials whose discount differs, so it is not the tra
 (whose discounting and (1−γ)/(1−γ^T) normalisation use the trial's own γ). After each of the last
 k iterations the greedy policy is rolled out from `episodes` fixed initial states (reset keys
 `jax.random.split(PRNGKey(eval_seed), episodes)`, as `python -m tdpo_jax.evaluate --seed` draws
-them) and scored by the normalised discounted payoff with the env's own horizon and discount.
+them) and scored by the normalised discounted payoff with the env's own horizon and discount
+(`tdpo_jax.scoring`, the score evaluate and compare report).
 The same states score every trial: a common-random-number objective, as noise-free as a stochastic
 training allows (the paper ran Optuna on the mean of 3 fixed seeds since its TPE expects
 non-noisy evaluations, C.10.3).
@@ -21,20 +22,9 @@ from brax.envs.base import Env
 
 from tdpo_jax.config import HParams, TDPOConfig
 from tdpo_jax.counter import Counter64
-from tdpo_jax.iteration import init_train_state, normalizer
-from tdpo_jax.policy import Params
-from tdpo_jax.rollout import rollout
+from tdpo_jax.iteration import init_train_state
+from tdpo_jax.scoring import Scoring, score
 from tdpo_jax.train import make_chunk
-
-
-class Scoring(NamedTuple):
-    """How a trained policy is scored (static: closed over by the compiled program)."""
-
-    episodes: int  # initial states per score
-    seed: int  # reset keys: jax.random.split(PRNGKey(seed), episodes)
-    horizon: int  # T of the scoring rollouts (the env's)
-    discount: float  # γ of the score (the env's), the same for every trial
-    scored_iterations: int  # k: the policy after each of the last k iterations is scored
 
 
 class TrialOutputs(NamedTuple):
@@ -45,27 +35,19 @@ class TrialOutputs(NamedTuple):
     env_steps: Counter64  # simulated env steps of the whole training
 
 
-def score_policy(env: Env, params: Params, scoring: Scoring) -> jax.Array:
-    """(1−γ)/(1−γ^T) · mean over the scoring states of Σ_t γ^t r_t of the greedy policy."""
-    keys = jax.random.split(jax.random.PRNGKey(scoring.seed), scoring.episodes)
-    discount = jnp.asarray(scoring.discount, jax.tree.leaves(params)[0].dtype)
-    result = jax.vmap(
-        lambda key: rollout(env, params, key, horizon=scoring.horizon, discount=discount)
-    )(keys)
-    return normalizer(discount, scoring.horizon) * jnp.mean(result.discounted_return)
-
-
 def make_trial(
-    env: Env, config: TDPOConfig, num_iterations: int, scoring: Scoring
+    env: Env, config: TDPOConfig, num_iterations: int, scoring: Scoring, scored_iterations: int
 ) -> Callable[[jax.Array, HParams], TrialOutputs]:
     """Pure `trial(key, hparams) -> TrialOutputs`: train `num_iterations`, score the last k.
 
-    vmap it over (keys, hparams) lanes; `config` and `scoring` are static.
+    vmap it over (keys, hparams) lanes; `config` and `scoring` (the same for every trial:
+    `tdpo_jax.scoring.scoring_for`) are static. k = `scored_iterations`: the policy after each of
+    the last k iterations is scored.
 
     Raises:
       ValueError: k is not in 1 … num_iterations, or episodes < 1.
     """
-    k = scoring.scored_iterations
+    k = scored_iterations
     if not 1 <= k <= num_iterations:
         raise ValueError(f"scored iterations k={k} must be in 1 … iterations={num_iterations}")
     if scoring.episodes < 1:
@@ -84,8 +66,7 @@ def make_trial(
 
         def scored_iteration(state, _):
             state, metrics = run_one(state, hparams)
-            score = score_policy(env, state.params, scoring)
-            return state, (score, metrics.normalized_payoff[0])
+            return state, (score(env, state.params, scoring), metrics.normalized_payoff[0])
 
         state, (scores, tail) = jax.lax.scan(scored_iteration, state, None, length=k)
         return TrialOutputs(scores, jnp.concatenate([*payoffs, tail]), state.env_steps)
