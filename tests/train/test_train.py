@@ -10,7 +10,8 @@ from support.toy_envs import SmoothOscillator
 from tdpo_jax import counter
 from tdpo_jax.config import for_env
 from tdpo_jax.iteration import init_train_state, steps_per_iteration
-from tdpo_jax.train import fit, make_chunk, make_train
+from tdpo_jax.scoring import Scoring
+from tdpo_jax.train import fit, iterations_for_budget, make_chunk, make_train
 
 
 class CountingEnv(SmoothOscillator):
@@ -136,3 +137,19 @@ def test_fit_under_x64_compiles_its_chunk_in_float64():
         state, _ = fit(env, config, hparams, jax.random.PRNGKey(0), 2, log=lambda _: None)
         assert all(x.dtype == jnp.float64 for x in jax.tree.leaves(state.params))
         assert state.explorer.log_std.dtype == jnp.float64
+
+
+def test_one_budget_rule_rounds_up_to_whole_iterations_for_train_and_compare():
+    env = SmoothOscillator(horizon=10, fixed_init=False)
+    config, _ = for_env(env, **SMALL)
+    per = steps_per_iteration(config, env.action_size)
+    budgets = (1, per - 1, per, per + 1, 3 * per)
+    assert [iterations_for_budget(env, config, n) for n in budgets] == [1, 1, 1, 2, 3]
+    with pytest.raises(ValueError, match="must be ≥ 1"):
+        iterations_for_budget(env, config, 0)
+    # compare's TDPO spends its env-step budget by the same rule (it rounded down once)
+    from tdpo_jax.baselines.tdpo_method import train_tdpo
+
+    scoring = Scoring(horizon=10, discount=0.95, episodes=2)
+    (run,) = train_tdpo(env, [0], 2 * per + 1, scoring, SMALL, 1, lambda _: None)
+    assert run.settings["iterations"] == 3 and run.env_steps == 3 * per

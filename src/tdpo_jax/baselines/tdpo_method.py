@@ -1,10 +1,11 @@
 """TDPO as one of the compared methods: all seeds vmapped, scored like the baselines.
 
 The env's own TDPO defaults (`env.tdpo_defaults`, then `settings` overrides, as
-`python -m tdpo_jax.train` takes them) run for ⌊env_steps / steps per iteration⌋ iterations, in
-`num_evals` jitted chunks of the vmapped iteration; after each chunk every seed's greedy policy
-is scored with the same `make_scorer` as the baselines (not the training payoff of its own base
-rollouts, which uses other initial states).
+`python -m tdpo_jax.train` takes them) run for the iterations of the env-step budget, rounded up
+to whole iterations as `python -m tdpo_jax.train --num-timesteps` rounds it
+(`tdpo_jax.train.iterations_for_budget`), in `num_evals` jitted chunks of the vmapped iteration;
+after each chunk every seed's greedy policy is scored with the same `make_scorer` as the baselines
+(not the training payoff of its own base rollouts, which uses other initial states).
 """
 
 from __future__ import annotations
@@ -21,10 +22,10 @@ from tdpo_jax import counter
 from tdpo_jax.baselines.common import Log, MethodRun, vmapped_runs
 from tdpo_jax.baselines.scoring import make_scorer
 from tdpo_jax.config import HParams, for_env
-from tdpo_jax.iteration import init_train_state, steps_per_iteration
+from tdpo_jax.iteration import init_train_state
 from tdpo_jax.policy import Params
 from tdpo_jax.scoring import Scoring
-from tdpo_jax.train import make_chunk
+from tdpo_jax.train import iterations_for_budget, make_chunk
 
 
 def train_tdpo(
@@ -38,12 +39,7 @@ def train_tdpo(
         # baselines do, unless the settings name them.
         settings = {"horizon": spec.horizon, "discount": spec.discount, **settings}
     config, hparams = for_env(env, **settings)
-    per_iteration = steps_per_iteration(config, env.action_size)
-    iterations = env_steps // per_iteration
-    if iterations < 1:
-        raise ValueError(
-            f"env_steps={env_steps} is less than one TDPO iteration ({per_iteration} steps)"
-        )
+    iterations = iterations_for_budget(env, config, env_steps)
     hparams = HParams(*(jnp.asarray(h, jnp.zeros(()).dtype) for h in hparams))
     bounds = np.linspace(0, iterations, min(num_evals, iterations) + 1).round().astype(int)
     sizes = np.diff(bounds)

@@ -43,7 +43,8 @@ class CompareArgs:
     seeds: int = 8
     """Seeds 0..S−1 per method."""
     env_steps: int = 1_000_000
-    """Env-step budget per seed (TDPO: whole iterations within it)."""
+    """Env-step budget per seed (TDPO: rounded up to whole iterations, as train's
+    --num-timesteps)."""
     out: Path = Path("runs/compare")
     """Output directory."""
     num_evals: int = 10

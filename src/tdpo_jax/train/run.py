@@ -30,7 +30,7 @@ from brax.envs.base import Env
 from tdpo_jax import envs, sharding
 from tdpo_jax.config import HParams, TDPOConfig, for_env, validate
 from tdpo_jax.files import write_atomic
-from tdpo_jax.iteration import TrainState, steps_per_iteration
+from tdpo_jax.iteration import TrainState
 from tdpo_jax.policy import check_finite, save_policy
 from tdpo_jax.rundir.checkpoint import RunCheckpoints
 from tdpo_jax.rundir.directory import (
@@ -42,7 +42,7 @@ from tdpo_jax.rundir.directory import (
 )
 from tdpo_jax.rundir.resume import config_changes, latest_checkpoint
 from tdpo_jax.rundir.signals import StopOnSignals
-from tdpo_jax.train import ChunkSizer, TrainingInterrupted, fit
+from tdpo_jax.train import ChunkSizer, TrainingInterrupted, fit, iterations_for_budget
 from tdpo_jax.train.plots import plot_learning_curve
 from tdpo_jax.train.sinks import PrintProgress, TensorBoardSink, WandbSink, fan_out
 
@@ -236,8 +236,7 @@ def _target_iterations(env, config, iterations, timesteps, default) -> int:
     if timesteps is not None:
         if timesteps < 1:
             raise ValueError(f"--num-timesteps {timesteps} must be ≥ 1")
-        per_iteration = steps_per_iteration(config, env.action_size)
-        return -(-timesteps // per_iteration)
+        return iterations_for_budget(env, config, timesteps)
     target = iterations if iterations is not None else default
     if target is None:
         raise ValueError("no budget: pass --iterations N or --num-timesteps N")
