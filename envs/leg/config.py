@@ -67,7 +67,7 @@ class LegConfig:
     # all of them in a fori_loop, "while" until converged, "unrolled" written out; "auto" is
     # "while" on a CPU and "scan" on an accelerator (where a loop predicate is read back)
     fused_loop: str = "auto"
-    # MJX (physics="mjx") solver budget; the "Solver settings" note in envs/leg/env.py says why.
+    # MJX (physics="mjx") solver budget; docs/performance.md#leg-physics-timings says why.
     solver_iterations: int = 8  # mj opt.iterations (MuJoCo default 100)
     solver_ls_iterations: int = 4  # mj opt.ls_iterations (MuJoCo default 50)
     solver_tolerance: float = 1e-8  # mj opt.tolerance (MuJoCo default 1e-8)

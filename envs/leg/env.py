@@ -1,4 +1,4 @@
-"""The MIT Cheetah leg drop-and-stand task, step for step as the reference (§6).
+"""The MIT Cheetah leg drop-and-stand task, step for step as the reference (docs/leg.md).
 
 Reference: code_tdpo cleg/src/SimIF.cpp (what `envs/libRollout.so` simulates). One inner step k
 (4 kHz; `step` runs `inner_per_outer` of them per action, holding the action):
@@ -15,36 +15,8 @@ After action c_k the agent so gets o(s_{k−3}) and r(s_{k−3}); reset's o(s_0)
 steps 0-3. With observation_delay = 0 (the "easy" variants) the reference builds with
 mjstep1_after_mjstep: the reward is r(s_{k+1}) on o(s_{k+1}), undelayed.
 
-Physics (LegConfig.physics). "fused" (the default): envs/leg/fused/physics.py, MuJoCo's step for
-this one model written out as straight-line per-lane JAX (kinematics, mass matrix, soft contacts and
-friction loss, an exact-line-search Newton solve of 6 iterations, implicit-damping Euler) with no
-small matmuls or linalg calls, so that XLA can fuse a batched step into few kernels. "mjx": MuJoCo
-MJX on the same MjModel, the oracle the fused physics is tested against (per step against converged
-MJX, 1200 random contact states, relative |Δqacc| ≤ 1e-7; along drops against MuJoCo's C engine,
-like MJX). Both give the same episodes (float64: 2e-11 apart over 3000 steps of 8 lanes). Measured
-on an NVIDIA H200, float32, in one run (experiments/results/leg_fused_h200/, BENCHMARKS.md): one
-batched step at 504 lanes 64.7 µs fused vs 866.9 µs MJX, at 4096 lanes 72.5 vs 1334.4 µs; one
-reference TDPO iteration 1.45 s vs 19.7 s (1.14 s timed over 2 repeats).
-
-MJX solver settings (physics="mjx"; LegConfig.solver_*: 8 Newton iterations, 4 line-search
-iterations, tolerance 1e-8). The constraint set is tiny (3 friction-loss rows, 2 pyramidal
-contacts), so Newton converges in a few iterations; MuJoCo's default budget (100/50) only costs
-latency: under vmap MJX runs the solver loop until every lane of the batch has converged or the
-budget is spent (one hard lane makes the batch pay) and always runs the whole line-search budget.
-Measured with experiments/bench_env.py (results/bench_env_gpu.json, results/bench_env_cpu.json):
-* agreement with the converged C engine (float64, two open-loop drops with ground impact, 4000
-  steps): max |Δqpos| 2.0e-9, |Δqvel| 4.3e-7 for 100/50, 8/4, 6/3 and 8/4 at tolerance 1e-6
-  alike; 4/4 is off by 1.6e-2 (1.0 rad/s), 2/2 by 4.6 and 1/1 by 5.7 (5/5: 3.5e-2 over 8000
-  steps). 6 iterations is the smallest budget that keeps the agreement; 8 leaves a margin for
-  contact states harder than these drops, while 4 line-search iterations cost nothing in it;
-* latency of one batched step, float32, B = 4096, NVIDIA H200: 6.90 ms at 100/50, 1.21 ms at 8/4
-  (5.7× less; 3.4e6 env steps/s), 1.09 ms at 6/3, 1.11 ms at 4/4; leg_100hz (40 inner steps per
-  env step) 286.5 ms vs 49.2 ms. On 2 shared CPU cores, B = 64: 1.71 ms vs 0.57 ms. The last
-  10% (6/3) is not worth the margin.
-`LegConfig.solver_loop` = "fixed" runs the same Newton iterations with a static trip count
-(envs/leg/mjx_solver.py): no early exit, so no device-to-host read of the loop predicate per solver
-iteration on a GPU. It passes the same C-engine check (tests/envs/leg/test_leg_c_engine.py); the
-default stays MJX's own early-exit loop until a GPU run shows the fixed loop is faster.
+The physics backends (`LegConfig.physics`: "fused", "mjx") and the timings behind their settings:
+docs/leg.md#physics-backends, docs/performance.md#leg-physics-timings.
 """
 
 from __future__ import annotations
