@@ -1,15 +1,16 @@
-"""Throughput of the MJX leg: raw env steps/s and per-batched-step latency (issue 3, PERFORMANCE).
+"""Throughput of the MJX leg: raw env steps/s and per-batched-step latency (issue 3;
+docs/performance.md#leg-physics-timings).
 
-For each MJX solver budget (LegConfig.solver_iterations / solver_ls_iterations /
-solver_tolerance) and batch size B, one jitted `lax.scan` of `--steps` vmapped `env.step`s runs
-B episodes of `leg` (4 kHz, one inner step per env step) or `leg_100hz` (40 inner steps per env
-step) under the test binaries' joint-space PD command (ENV_LEG.md §6.9), so the leg drops, lands
-and stands: the contact solver sees the states that training sees. Timed after a warm-up call
-(compile excluded), median of `--repeats`, starting from states that have already fallen and
-landed (`--settle-time` s of the PD command), so the contact solver is timed. Each budget's
-agreement with MuJoCo's C engine (float64, `leg_c_engine.max_deviation`: max |Δqpos|, |Δqvel|
-over two open-loop drops with impact) is measured alongside, so a faster budget that breaks the
-physics shows up in the same table.
+For each MJX solver budget (LegConfig.solver_iterations / solver_ls_iterations / solver_tolerance)
+and batch size B, one jitted `lax.scan` of `--steps` vmapped `env.step`s runs B episodes of `leg`
+(4 kHz, one inner step per env step) or `leg_100hz` (40 inner steps per env step) under the test
+binaries' joint-space PD command (docs/leg.md#registered-variants), so the leg drops, lands and
+stands: the contact solver sees the states that training sees. Timed after a warm-up call (compile
+excluded), median of `--repeats`, starting from states that have already fallen and landed
+(`--settle-time` s of the PD command), so the contact solver is timed. Each budget's agreement with
+MuJoCo's C engine (float64, `leg_c_engine.max_deviation`: max |Δqpos|, |Δqvel| over two open-loop
+drops with impact) is measured alongside, so a faster budget that breaks the physics shows up in the
+same table.
 
 Usage:
   python experiments/bench_env.py --batch 1 64 256 --json experiments/results/bench_env_cpu.json

@@ -1,9 +1,9 @@
 """Where the leg's per-batched-step latency goes: the physics alone vs the whole env step.
 
-The TDPO iteration on the 4 kHz leg is latency bound (PERFORMANCE.md): two sequential phases of
-T = 8000 batched steps at a few hundred lanes, where the GPU is far from full and the time per
-step is kernel launches and host round trips, not arithmetic. This probe times, at each lane
-count and MJX solver budget, a jitted `lax.scan` of
+The TDPO iteration on the 4 kHz leg is latency bound (docs/performance.md#what-bounds-an-iteration):
+two sequential phases of T = 8000 batched steps at a few hundred lanes, where the GPU is far from
+full and the time per step is kernel launches and host round trips, not arithmetic. This probe
+times, at each lane count and MJX solver budget, a jitted `lax.scan` of
   * `physics`: the physics step alone (fixed ctrl): `mjx.step` per MJX solver budget
     (`--solvers iterations/ls_iterations`), or the fused physics per variant
     (`--fused iterations:loop`, e.g. 5:scan = 5 Newton iterations in a fori_loop), and

@@ -1,9 +1,9 @@
 """A leg run's normalised payoff against counted steps, beside the reference run's curve.
 
-The reference run's curve (REFERENCE_TDPO.md §8, read off its TensorBoard SVGs; smoothed, with the
-raw value in brackets where it was given): −72.3 at 0.04 G counted steps, −68.3 (−65.2) at 1 G,
-−48 (−16) at 2 G, −11.8 at 5 G, −11.8 (−13.3) at 10 G, −9.4 at 15 G, −8.1 (−9.0) at 20 G, −7.6
-at 25 G, −7.3 at 30 G, −7.08 (−7.2) at 40 G. Counted steps are base-trajectory steps only
+The reference run's curve (docs/reference.md#recorded-performance, read off its TensorBoard SVGs;
+smoothed, with the raw value in brackets where it was given): −72.3 at 0.04 G counted steps, −68.3
+(−65.2) at 1 G, −48 (−16) at 2 G, −11.8 at 5 G, −11.8 (−13.3) at 10 G, −9.4 at 15 G, −8.1 (−9.0) at
+20 G, −7.6 at 25 G, −7.3 at 30 G, −7.08 (−7.2) at 40 G. Counted steps are base-trajectory steps only
 (252 × 8000 per iteration), the reference's x-axis.
 
     python experiments/leg_learning_curve.py experiments/results/leg_fused_h200/train \

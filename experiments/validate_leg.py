@@ -3,8 +3,8 @@
 1. MJX vs MuJoCo's C engine (float64, env's default solver budget vs the converged C solver):
    two open-loop torque sequences with ground impact over 8000 steps; max |Δqpos|, |Δqvel| after
    2000 / 4000 / 8000 steps -> leg_mjx_vs_c.png.
-2. The motor model's check table (ENV_LEG.md §6.4): every cell, ours vs the spec, and the
-   saturation curves -> leg_motor_check.png.
+2. The motor model's check table (docs/leg.md#dyno-saturation): every cell, ours vs the
+   reference's, and the saturation curves -> leg_motor_check.png.
 3. The reference agents on `leg` (float32, as the trainer runs): normalised discounted payoff over
    `--episodes` seed-0 initial states, with the per-term breakdown of the reward (each term's
    normalised discounted sum; their sum is the payoff) and the constraint-violation frequency, and
@@ -41,7 +41,8 @@ from tdpo_jax.policy import apply_policy, load_policy  # noqa: E402
 
 AGENTS = Path(__file__).resolve().parents[1] / "experiments" / "reference_agents"
 REFERENCE_PAYOFF = {"leg_4khz_step39997440000": -7.1, "leg_4khz_step80640000": -72.0}
-# ENV_LEG.md §6.4 check table: rows |ω| (rad/s), columns commanded torque (N·m; last is "≥ 10")
+# The reference's check table (docs/leg.md#dyno-saturation): rows |ω| (rad/s), columns commanded
+# torque (N·m; last is "≥ 10")
 TABLE_OMEGA, TABLE_TORQUE = [0.0, 20.0, 30.0, 40.0], [0.0, 0.5, 1.0, 2.0, 5.0, 8.0, 10.0]
 TABLE = [
     [-0.248, 0.299, 0.833, 1.869, 4.814, 7.673, 9.402],
@@ -115,7 +116,7 @@ def motor_check(out: Path) -> dict:
             ax.plot(TABLE_TORQUE, row, "o", mfc="none", color=line.get_color())
         ax.set_xlabel("requested torque (N·m)")
         ax.set_ylabel("applied torque (N·m)")
-        ax.set_title("dyno saturation; circles: ENV_LEG.md §6.4 check table")
+        ax.set_title("dyno saturation; circles: the reference's check table")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
         fig.tight_layout()

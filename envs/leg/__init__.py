@@ -5,10 +5,10 @@ Importing the package registers its names (the env's module is imported lazily o
 
 from tdpo_jax.envs.registry import register
 
-# Leg family (ENV_LEG.md §6). Fields are tdpo_jax.envs.leg.config.LegConfig's.
+# Leg family (docs/leg.md#registered-variants). Fields are tdpo_jax.envs.leg.config.LegConfig's.
 _LEG = "tdpo_jax.envs.leg.env:Leg"
-# The "easy" builds (§6.9): 400 Hz inner loop, no noise, simplified reward, no delays, and the
-# fixed initial state of bench/trainer.py:250-262.
+# The "easy" builds (docs/leg.md#registered-variants): 400 Hz inner loop, no noise, simplified
+# reward, no delays, and the fixed initial state of bench/trainer.py:250-262.
 _LEG_EASY = dict(
     outer_rate=100,
     inner_rate=400,
@@ -23,7 +23,7 @@ _LEG_EASY = dict(
 )
 register("leg", _LEG)  # libRollout.so: 4 kHz, T 8000, γ 0.99975 (the TDPO run)
 register("leg_100hz", _LEG, outer_rate=100)  # libRollout_100hz_xpo.so: 40 inner steps/action
-register("leg_simplified", _LEG, reward="simplified")  # 4 kHz with the §6.8 reward
+register("leg_simplified", _LEG, reward="simplified")  # 4 kHz, simplified reward
 register("leg_100hz_simplified", _LEG, outer_rate=100, reward="simplified")
 register("leg_100hz_easy", _LEG, **_LEG_EASY)  # libRollout_100hz_xpo_easy.so
 # libRollout_100hz_td3mlp_easy_nc.so: as easy, but 10 physics substeps and non-compliant contact

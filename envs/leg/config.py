@@ -1,7 +1,7 @@
 """Static settings of the MIT Cheetah leg env: one frozen dataclass (changing a field recompiles).
 
 Defaults are the reference TDPO run's (`envs/agent_interface_options.json` and the build options
-of `envs/libRollout.so`, ENV_LEG.md §6). The reference's option name is in each field's comment.
+of `envs/libRollout.so`, docs/leg.md). The reference's option name is in each field's comment.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Any, ClassVar
 from tdpo_jax.envs.validation import AT_LEAST_ONE, BOUNDS, INTERVAL, NON_NEGATIVE, POSITIVE
 
 FUSED_LOOPS = ("auto", "scan", "while", "unrolled")
-# The full knee constraint range, also the knee's initial-state range (§6.6, §6.7).
+# The full knee constraint range, also the knee's initial-state range (docs/leg.md#initial-states).
 KNEE_RANGE = (-2.705260340591211, -0.6108652381980153)
 
 
@@ -21,23 +21,23 @@ KNEE_RANGE = (-2.705260340591211, -0.6108652381980153)
 class LegConfig:
     """Settings of `tdpo_jax.envs.leg.env.Leg`. Rates in Hz, times in s, angles in rad."""
 
-    # --- rates and episode (§6.2) ---
+    # --- rates and episode (docs/leg.md#rates-episode-and-termination) ---
     inner_rate: int = 4000  # reference: inner_loop_rate; motor/delay/reward rate
     outer_rate: int = 4000  # reference: outer_loop_rate; one action per outer step
     physics_timestep: float = 0.00025  # reference: physics_timestep (mj opt.timestep)
     episode_time: float = 2.0  # reference: time_before_reset; done after this much time
-    # --- delays (§6.2, §6.3), in seconds, rounded to inner steps ---
+    # --- delays (docs/leg.md#step-order-and-delays), in seconds, rounded to inner steps ---
     torque_delay: float = 0.001  # reference: torque_delay
     observation_delay: float = 0.001  # reference: observation_delay (reward delay is 1 less)
-    # --- actuator (§6.4) ---
+    # --- actuator (docs/leg.md#motor-model) ---
     use_motor_model: bool = True  # reference: use_motor_model (2nd-order response)
     motor_period: float = 0.0014  # step-response period of the motor model
     motor_overshoot: float = 0.3  # step-response overshoot of the motor model
     output_torque_scale: float = 1.0  # reference: output_torque_scale
-    # --- observation (§6.5) ---
+    # --- observation (docs/leg.md#observation-and-sensor-noise) ---
     obs_noise: bool = True  # reference: do_obs_noise
     omega_noise_scale: float = 1.0  # reference: omega_noise_scale
-    # --- reward (§6.6, §6.8) ---
+    # --- reward (docs/leg.md#dense-reward, #simplified-reward) ---
     reward: str = "dense"  # reference: stand_reward; "dense" (TDPO) or "simplified"
     torque_smoothness_coeff: float = 2000.0  # reference: torque_smoothness_coeff
     posture_height: float = 0.1  # reference: posture_height
@@ -47,7 +47,8 @@ class LegConfig:
     theta_knee_bounds: tuple[float, float] = KNEE_RANGE  # reference: theta_knee_bounds
     hip_minimum_z: float = 0.05  # reference: hip_minimum_z
     knee_minimum_z: float = 0.02  # reference: knee_minimum_z
-    # --- initial-state distribution (§6.7): uniform on [lo, hi]; lo == hi fixes the value ---
+    # --- initial-state distribution (docs/leg.md#initial-states) ---
+    # uniform on [lo, hi]; lo == hi fixes the value
     theta_hip_init: tuple[float, float] = (-math.pi, math.pi / 6)  # reference: theta_hip_init
     theta_knee_init: tuple[float, float] = KNEE_RANGE  # reference: theta_knee_init
     omega_hip_init: tuple[float, float] = (0.0, 0.0)  # reference: omega_hip_init

@@ -1,4 +1,5 @@
-"""Fixed-length delay lines (the reference's ring buffers) as pure shift registers (§6.2-6.3).
+"""Fixed-length delay lines (the reference's ring buffers) as pure shift registers
+(docs/leg.md#step-order-and-delays).
 
 A delay line of length D + 1 holds the last D + 1 pushed values, oldest first. Pushing a value and
 reading the oldest one delays a signal by exactly D pushes. Reference: SimIF.cpp `add_trq_buff`,

@@ -64,7 +64,7 @@ class LegState(NamedTuple):
 
 
 class Leg(Env):
-    """MIT Cheetah leg on a slider, dropped from 0.4-0.8 m, rewarded for standing (ENV_LEG.md §6).
+    """MIT Cheetah leg on a slider, dropped from 0.4-0.8 m, rewarded for standing (docs/leg.md).
 
     Observation (θ_hip, θ_knee, ω̃_hip, ω̃_knee), action: torque commands (N·m, unclipped).
     `metrics` hold the reward's terms (delayed and averaged exactly like the reward) and, under
@@ -86,7 +86,7 @@ class Leg(Env):
 
     @property
     def tdpo_defaults(self) -> dict[str, Any]:
-        """Reference TDPO settings (REFERENCE_TDPO.md §1) carried over to this variant.
+        """Reference TDPO settings (docs/leg.md#tdpo-defaults) carried over to this variant.
 
         γ = 1 − 1/horizon_ with T = 2·horizon_ (train.py:67-69), i.e. γ = 1 − 2/T: 0.99975 at
         4 kHz (T 8000), 0.99 at 100 Hz (T 200), both an effective horizon of 1 s. The window is
@@ -117,7 +117,8 @@ class Leg(Env):
         return "mjx" if self.config.physics == "mjx" else "jax"
 
     def reset(self, rng: jax.Array) -> State:
-        """Draws the initial state and noise offset from `rng` (§6.7) and returns o(s_0)."""
+        """Draws the initial state and noise offset from `rng` (docs/leg.md#initial-states) and
+        returns o(s_0)."""
         cfg = self.config
         keys = jax.random.split(rng, 7)
         ranges = (cfg.pos_slider_init, cfg.theta_hip_init, cfg.theta_knee_init,

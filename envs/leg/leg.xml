@@ -1,5 +1,5 @@
 <!--
-  MIT Cheetah leg on a vertical slider (ENV_LEG.md §6.1), as the reference simulates it
+  MIT Cheetah leg on a vertical slider (docs/leg.md#model), as the reference simulates it
   (code_tdpo envs/leg.xml, MuJoCo 2.0, with the contact parameters that cleg/src/SimIF.cpp
   overrides at load time already written in).
 

@@ -1,4 +1,5 @@
-"""The leg's MuJoCo model, and its MJX physics backend (`LegConfig.physics="mjx"`) (§6.1).
+"""The leg's MuJoCo model, and its MJX physics backend (`LegConfig.physics="mjx"`)
+(docs/leg.md#mjx).
 
 `load_mj_model` builds the MjModel that MJX, MuJoCo's C engine and the fused physics all run
 (tests compare them on it), with the reference's load-time overrides applied: the timestep and the

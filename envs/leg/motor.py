@@ -1,4 +1,5 @@
-"""The leg's actuator: a 2nd-order motor response and the "dyno" torque-speed saturation (§6.4).
+"""The leg's actuator: a 2nd-order motor response and the "dyno" torque-speed saturation
+(docs/leg.md#motor-model).
 
 Reference: code_tdpo cleg/src/SimIF.cpp:135-191 (`solve_motor_ode`, `dyno_motor_model`), Python
 envs/leg.py:101-137, 266-318. Everything here is per joint and broadcasts over [..., 2].

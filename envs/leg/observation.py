@@ -1,4 +1,5 @@
-"""The leg's observation o = (θ_hip, θ_knee, ω̃_hip, ω̃_knee) with the measured velocity noise (§6.5).
+"""The leg's observation o = (θ_hip, θ_knee, ω̃_hip, ω̃_knee) with the measured velocity noise
+(docs/leg.md#observation-and-sensor-noise).
 
 Reference: SimIF.cpp:1088-1134 (`update_mj_obs`). θ is exact; ω̃ = ω + s·min(1, |ω|)·n_j, where
 n is a row of the measured, smooth, non-zero-mean noise table `leg_omega_noise.csv` (401 rows;

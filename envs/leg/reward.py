@@ -1,4 +1,5 @@
-"""The leg's per-inner-step rewards r(s_j): the dense TDPO reward (§6.6), the simplified one (§6.8).
+"""The leg's per-inner-step rewards r(s_j): the dense TDPO reward and the simplified one
+(docs/leg.md#dense-reward).
 
 Reference: SimIF.cpp:404-545 (SimplifiedRewardGiver), 626-866 (OriginalRewardGiver). Each reward
 returns a vector (total, term_1, …, term_n) whose terms sum to the total, so the delay line and the

@@ -5,7 +5,7 @@ imported lazily on `make`)."""
 
 from tdpo_jax.envs.registry import register
 
-# Pendulum family (ENV_PENDULUM.md §7).
+# Pendulum family (docs/pendulum.md#registered-names).
 _PENDULUM = "tdpo_jax.envs.pendulum.env:Pendulum"
 _NLR_PENDULUM = "tdpo_jax.envs.pendulum.nlr:NLRPendulum"
 _PI = 3.141592653589793  # math.pi; spelled out so this block adds no import to the file

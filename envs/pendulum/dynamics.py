@@ -1,4 +1,5 @@
-"""The gym pendulum's physics, shared by the stand-up pendulum and the NLR pendulum (§7).
+"""The gym pendulum's physics, shared by the stand-up pendulum and the NLR pendulum
+(docs/pendulum.md).
 
 Both environments integrate gym 0.15.3 `Pendulum-v0` with its semi-implicit Euler step; only the
 torque limit, the reset ranges and the reward differ. θ = 0 is upright and θ is never wrapped in the

@@ -1,5 +1,5 @@
 """Gym's stand-up pendulum (`Pendulum-v0`, gym 0.15.3) with the paper's long-horizon, delayed and
-non-local-reward variants (ENV_PENDULUM.md §7.1; experiments E4, E5, E6).
+non-local-reward variants (docs/pendulum.md#stand-up-pendulum; experiments E4, E5, E6).
 
 One step from (θ, θ̇) with command u: the applied torque is the command issued `action_delay` steps
 earlier, clipped to ±max_torque; the cost wrap(θ)² + 0.1 θ̇² + 0.001 u² is taken on the pre-step

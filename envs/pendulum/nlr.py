@@ -1,4 +1,5 @@
-"""The non-locally-rewarded swinging pendulum ("NLRPendulum", ENV_PENDULUM.md §7.2; experiment E1).
+"""The non-locally-rewarded swinging pendulum ("NLRPendulum"; experiment E1;
+docs/pendulum.md#swinging-pendulum-with-a-non-local-reward).
 
 The gym pendulum with an 80 N·m motor starts hanging down and must swing about an offset angle
 at a target frequency and size. The reward is 0 until the last step, where it scores the whole
@@ -85,7 +86,7 @@ class NLRRewardTerms(NamedTuple):
 
 
 def nlr_reward_terms(signal: jax.Array, dt: float, config: NLRPendulumConfig) -> NLRRewardTerms:
-    """The NLR pendulum's reward terms of a signal s (§7.2).
+    """The NLR pendulum's reward terms of a signal s (docs/pendulum.md#reward).
 
     With X = FFT(s) over n samples, bins k = 0..n//2 at f_k = k/(n·dt), P_0 = |X_0|² and
     P_k = 2|X_k|² (k ≥ 1): m = X_0/n, a = √(Σ_{k≥1} P_k)/n, p_k = P_k/(Σ_{k≥1} P_k + 1e-6),

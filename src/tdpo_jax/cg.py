@@ -1,4 +1,5 @@
-"""Conjugate gradient with a fixed budget, jittable and vmappable (REFERENCE_TDPO.md §4.4).
+"""Conjugate gradient with a fixed budget, jittable and vmappable
+(docs/algorithm.md#conjugate-gradient).
 
 A solver takes an operator (a matvec on flat vectors) and returns the solution plus a `CGInfo`, as
 in Lineax. The loop is a `lax.scan` over the budget with an early-exit mask: once a lane has

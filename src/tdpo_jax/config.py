@@ -2,7 +2,7 @@
 
 `TDPOConfig` holds shapes and loop lengths; `HParams` holds the floats, which are pytree leaves so
 that `jax.vmap` can sweep them together with seeds in one compile. Defaults are the reference's
-(REFERENCE_TDPO.md §1); `for_env` applies an environment's own `tdpo_defaults`.
+(docs/algorithm.md#defaults); `for_env` applies an environment's own `tdpo_defaults`.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ class TDPOConfig:
     """T, rollout length in env steps (reference: steps_per_iteration_per_process = 2·horizon_)."""
     num_pairs: int = 252
     """N, DeVine (base, perturbed) pairs per iteration. The reference's 252 rows hold 126 distinct
-    pairs (REFERENCE_TDPO.md §3.3); here all N are independent."""
+    pairs (docs/reference.md#behaviours-to-know); here all N are independent."""
     window: int = 10
     """L, steps the constant perturbation offset is held (reference: d1)."""
     branches_per_base: int = 1

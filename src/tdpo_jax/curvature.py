@@ -1,4 +1,5 @@
-"""Curvature products of the TDPO step: Wasserstein (H₂) and sensitivity (H₁) metrics (§4.2-4.3).
+"""Curvature products of the TDPO step: Wasserstein (H₂) and sensitivity (H₁) metrics
+(docs/algorithm.md#curvature-wasserstein-and-sensitivity-products).
 
 Both are Gauss–Newton matrices (1/N) Σ_i J_iᵀ J_i of a per-sample function of θ: the window's
 actions μ_θ(S_i) for H₂, the action-to-observation Jacobians ∂μ_θ/∂s at S_i for H₁. A product is
@@ -61,7 +62,8 @@ def policy_obs_jacobian(params: Params, obs: jax.Array) -> jax.Array:
 
 
 def sensitivity_product(params: Params, obs: jax.Array) -> MatVec:
-    """H₁ v = (1/N) Σ_i (∂ vec G_i/∂θ)ᵀ (∂ vec G_i/∂θ) v, G_i = ∂μ_θ/∂s at S_i (§4.3, C.8).
+    """H₁ v = (1/N) Σ_i (∂ vec G_i/∂θ)ᵀ (∂ vec G_i/∂θ) v, G_i = ∂μ_θ/∂s at S_i (C.8;
+    docs/theory.md#the-sensitivity-term).
 
     The reference's obs2act_jac='exact' computes the same block-diagonal per-sample Jacobian.
     """

@@ -1,4 +1,5 @@
-"""DeVine sampling: paired (base, perturbed) rollouts as one vmapped batch (REFERENCE_TDPO.md §3).
+"""DeVine sampling: paired (base, perturbed) rollouts as one vmapped batch
+(docs/algorithm.md#devine-sampling).
 
 Each pair shares a reset key, so both rollouts start from the same initial state. The perturbed
 rollout adds a constant offset to the action on a window of L steps from the branch time t_i; the

@@ -1,4 +1,5 @@
-"""Adaptive exploration scale: one Adam step of REINFORCE on log σ per iteration (§4.7).
+"""Adaptive exploration scale: one Adam step of REINFORCE on log σ per iteration
+(docs/algorithm.md#adaptive-exploration).
 
 The loss is −(1/N) Σ_i Â_i·exp(log N(ε_i; 0, diag σ²) − stopgrad(·)), whose gradient w.r.t. log σ_j
 is −(1/N) Σ_i Â_i (ε_ij²/σ_j² − 1), with raw (un-normalised, no baseline) advantages, as in the

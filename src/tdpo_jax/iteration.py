@@ -1,4 +1,5 @@
-"""One TDPO iteration as a pure function over a single `TrainState` pytree (REFERENCE_TDPO.md §4.8).
+"""One TDPO iteration as a pure function over a single `TrainState` pytree
+(docs/algorithm.md#one-iteration).
 
 sample (DeVine) → surrogate gradient g → CG on A = H₂ + λI (+ (C₁/C₂)H₁) → α_max → line search →
 explorer update → metrics. `make_iteration` closes over the static config and env only; the
@@ -77,7 +78,7 @@ def steps_per_iteration(config: TDPOConfig, action_size: int) -> int:
 
 
 def init_train_state(env: Env, config: TDPOConfig, key: jax.Array, hparams: HParams) -> TrainState:
-    """Reference initial policy (§2), log σ = log σ₀, zero counters."""
+    """Reference initial policy (docs/algorithm.md#policy), log σ = log σ₀, zero counters."""
     key_policy, key_run = jax.random.split(key)
     obs_size = env.observation_size
     if not isinstance(obs_size, int):
@@ -118,7 +119,8 @@ def make_iteration(
     increment = steps_per_iteration(config, env.action_size)
 
     def iteration(state: TrainState, hparams: HParams) -> tuple[TrainState, IterationMetrics]:
-        # The surrogate, the curvature products and CG must not run on TF32 matmuls (DESIGN.md).
+        # The surrogate, the curvature products and CG must not run on TF32 matmuls
+        # (docs/algorithm.md#precision).
         with jax.default_matmul_precision("highest"):
             return _iteration(state, hparams)
 

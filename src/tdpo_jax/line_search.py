@@ -1,4 +1,4 @@
-"""The rollout line search over step scales, one vmapped batch (REFERENCE_TDPO.md §4.6).
+"""The rollout line search over step scales, one vmapped batch (docs/algorithm.md#line-search).
 
 Every coefficient c is scored on the same S initial states (common random numbers) by a greedy
 rollout of θ + c·α_max·x; the best mean discounted payoff wins. c = 0 is among the candidates, so

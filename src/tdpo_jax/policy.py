@@ -1,4 +1,4 @@
-"""The deterministic tanh MLP policy μ_θ(o) of the reference (REFERENCE_TDPO.md §2).
+"""The deterministic tanh MLP policy μ_θ(o) of the reference (docs/algorithm.md#policy).
 
 Parameters are a plain dict pytree in PyTorch's layout, so the reference's state_dicts load as they
 are: `{"fc1": {"weight": [64, obs], "bias": [64]}, "fc2": {...}, "fc3_mu": {"weight": [act, 64],

@@ -1,4 +1,4 @@
-"""The DeVine surrogate and its gradient (REFERENCE_TDPO.md §4.1).
+"""The DeVine surrogate and its gradient (docs/algorithm.md#surrogate-and-gradient).
 
 L(θ') = (1/N) Σ_i w_i ⟨μ_θ'(S_i) − A_orig,i, δ_i⟩ with w_i = Â_i/‖δ_i‖² and
 δ_i = A_test,i − A_orig,i (all L·dim A entries of the window). Its value is ≈ 0 at θ' = θ; its

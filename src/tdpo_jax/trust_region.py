@@ -1,4 +1,5 @@
-"""Step size of the TDPO update: α_max and the line-search coefficients (§4.5-4.6)."""
+"""Step size of the TDPO update: α_max and the line-search coefficients
+(docs/algorithm.md#step-size-and-trust-region)."""
 
 from __future__ import annotations
 
@@ -13,8 +14,9 @@ from tdpo_jax.config import HParams
 def max_step_scale(xAx: jax.Array, hparams: HParams) -> jax.Array:
     """α_max = min(1/C₂, δ_max/‖x‖_A), ‖x‖_A = √(xᵀAx + 1e-20) (xpo.py:2160-2169).
 
-    α_max·x maximises gᵀΔ − (C₂/2)ΔᵀAΔ, clipped to ‖Δ‖_A ≤ δ_max. This is the reference's rule;
-    the paper's (THEORY.md §2) caps ½ΔᵀHΔ ≤ δ²_max instead, i.e. without the ½ and without λ in H.
+    α_max·x maximises gᵀΔ − (C₂/2)ΔᵀAΔ, clipped to ‖Δ‖_A ≤ δ_max. This is the reference's rule; the
+    paper's (docs/algorithm.md#step-size-and-trust-region) caps ½ΔᵀHΔ ≤ δ²_max instead, i.e. without
+    the ½ and without λ in H.
     """
     norm = jnp.sqrt(xAx + 1e-20)
     return jnp.minimum(1.0 / hparams.wasserstein_coef, hparams.trust_region_radius / norm)

@@ -1,11 +1,11 @@
 """The leg's physics as straight-line per-lane JAX arithmetic (`LegConfig.physics="fused"`).
 
-Why our own physics: MJX is general (any MJCF), so one step of this 3-DOF model is hundreds of
-small kernels (kinematic tree scans, [11 × 3] products, a Cholesky, a solver loop whose predicate
-the GPU reads back every iteration) and costs ~0.9 ms on an H100 however few lanes run: the
-8000-step leg is latency-bound (PERFORMANCE.md). Nothing maintained computes MuJoCo's
-soft-contact step for a fixed planar chain at kernel-launch latency, so this module writes that
-one model out by hand as scalar arithmetic per lane, which XLA fuses into few kernels.
+Why our own physics: MJX is general (any MJCF), so one step of this 3-DOF model is hundreds of small
+kernels (kinematic tree scans, [11 × 3] products, a Cholesky, a solver loop whose predicate the GPU
+reads back every iteration) and costs ~0.9 ms on an H100 however few lanes run: the 8000-step leg is
+latency-bound (docs/performance.md#what-bounds-an-iteration). Nothing maintained computes MuJoCo's
+soft-contact step for a fixed planar chain at kernel-launch latency, so this module writes that one
+model out by hand as scalar arithmetic per lane, which XLA fuses into few kernels.
 
 It is MJX's step for this model, term by term (the oracle: mujoco/mjx/_src/smooth.py,
 constraint.py, solver.py, forward.py, collision_primitive.py; tests/envs/leg/test_leg_fused.py
@@ -13,7 +13,8 @@ checks it per step against MJX with a converged solver, and along trajectories a
 engine):
 * kinematics of the slider-hip-knee chain in the x-z plane (both hinge axes are −y; qpos is
   (hip height, θ_hip, θ_knee): the thigh points at angle θ_hip, the shank at θ_hip + θ_knee);
-* the joint-space mass matrix: the links' centres of mass lie on their joint axes (§6.1), so
+* the joint-space mass matrix: the links' centres of mass lie on their joint axes
+  (docs/leg.md#model), so
   M = [[m_total, m_s·l₁·cos θ_h, 0], [·, I_t + I_s + m_s·l₁² + a_h, I_s], [·, ·, I_s + a_k]];
   the bias force is gravity plus one Coriolis term, −m_s·l₁·sin θ_h·θ̇_h² on the slider;
 * passive joint damping, the two motors (gear 1), qacc_smooth = M⁻¹·qfrc_smooth;

@@ -1,4 +1,5 @@
-"""Each method's settings per env: the paper's Table 3 where it gives them (EXPERIMENTS.md).
+"""Each method's settings per env: the paper's Table 3 where it gives them
+(docs/experiments.md#baselines).
 
 Table 3 (soft horizon scaling) gives discount, GAE λ, sampling and optimisation batches and
 TD3's buffer, warm-up and batch for the 20 / 100 / 500 Hz pendulums; the 20 Hz column applies to

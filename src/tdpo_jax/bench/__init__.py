@@ -2,7 +2,7 @@
 
 Every figure is measured in this one process on one device (the `--devices` rows aside), so the
 ratios (training over the raw env ceiling, TDPO over Brax PPO, S seeds over one) compare like with
-like (PERFORMANCE.md):
+like (docs/performance.md#how-speed-is-reported):
 
 * raw env: a vmapped `lax.scan` of greedy policy steps, per env × solver setting × lane count;
   throughput = lanes·steps/time, latency = time per batched step;

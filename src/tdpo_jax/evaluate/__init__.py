@@ -1,10 +1,10 @@
 """Evaluating a saved policy on an env (`python -m tdpo_jax.evaluate --env leg --policy F`).
 
 The score is the reference's headline metric, the normalised discounted payoff
-(1−γ)/(1−γ^T) · mean_i Σ_{t<T} γ^t r_t (REFERENCE_TDPO.md §8), over a fixed, seed-determined set
-of initial states: reset keys `jax.random.split(PRNGKey(seed), episodes)`, all episodes in one
-vmapped `rollout`, at the env's own metric (`tdpo_jax.scoring`, which every tool scores with).
-Optionally writes the numbers as JSON and plots one episode (the first key).
+(1−γ)/(1−γ^T) · mean_i Σ_{t<T} γ^t r_t (docs/algorithm.md#logged-payoff), over a fixed,
+seed-determined set of initial states: reset keys `jax.random.split(PRNGKey(seed), episodes)`, all
+episodes in one vmapped `rollout`, at the env's own metric (`tdpo_jax.scoring`, which every tool
+scores with). Optionally writes the numbers as JSON and plots one episode (the first key).
 """
 
 from __future__ import annotations

@@ -1,10 +1,10 @@
 """The HPO search space: which TDPO settings are searched, over what domain, in which transform.
 
-Appendix C.10.3's transforms (EXPERIMENTS.md): every numeric setting is searched in log space, a
-discount as log(1/(1−γ)) (the log of its horizon), and a coefficient whose domain includes 0 as
-log(c + 1e-5) (the paper's rule for the entropy coefficient, so that 0 stays reachable). Optuna's
-log-uniform distributions carry the log: the sampler sees 1/(1−γ) or c + 1e-5 with `log=True`,
-and `suggest` maps each sample back to the setting.
+Appendix C.10.3's transforms (docs/experiments.md#hyper-parameter-search): every numeric setting is
+searched in log space, a discount as log(1/(1−γ)) (the log of its horizon), and a coefficient whose
+domain includes 0 as log(c + 1e-5) (the paper's rule for the entropy coefficient, so that 0 stays
+reachable). Optuna's log-uniform distributions carry the log: the sampler sees 1/(1−γ) or c + 1e-5
+with `log=True`, and `suggest` maps each sample back to the setting.
 
 A dimension is written `NAME=LOW:HIGH` (a range, transformed as above; an integer setting such
 as num_pairs gets an integer log range) or `NAME=V1,V2,...` (a categorical choice; hidden_sizes

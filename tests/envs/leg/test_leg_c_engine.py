@@ -1,4 +1,5 @@
-"""The leg's physics (MJX and the fused physics) against MuJoCo's C engine on the same model (§6.1).
+"""The leg's physics (MJX and the fused physics) against MuJoCo's C engine on the same model
+(docs/leg.md#how-the-physics-is-checked).
 
 Open-loop torque sequences (`leg_c_engine.drop_torques`) from a 0.45 m drop: ≈0.2 s of free fall,
 the ground impact, then the leg swinging and sliding on the ground for most of the remaining

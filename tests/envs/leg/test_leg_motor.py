@@ -1,4 +1,5 @@
-"""The leg's motor model and dyno saturation against the reference's numbers (ENV_LEG.md §6.4)."""
+"""The leg's motor model and dyno saturation against the reference's numbers
+(docs/leg.md#motor-model)."""
 
 import jax
 import jax.numpy as jnp
@@ -12,7 +13,7 @@ from tdpo_jax.envs.leg.motor import (
     motor_roots,
 )
 
-# ENV_LEG.md §6.4 check table, copied from the spec (the reference's values, not our output):
+# The reference's check table (docs/leg.md#dyno-saturation; its values, not our output):
 # rows |ω| in rad/s, columns the commanded torque; the last column is "≥ 10" (checked at 10, 20).
 TABLE_OMEGA = [0.0, 20.0, 30.0, 40.0]
 TABLE_TORQUE = [0.0, 0.5, 1.0, 2.0, 5.0, 8.0, 10.0]

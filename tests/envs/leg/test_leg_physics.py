@@ -1,9 +1,9 @@
-"""Physics sanity of the leg (ENV_LEG.md §6.1), on both backends: free fall, impact, rest, force.
+"""Physics sanity of the leg (docs/leg.md#model), on both backends: free fall, impact, rest, force.
 
 One float64 run of 2 s (8000 steps) under zero joint torque from two drops, recorded once per
-physics backend (MJX and the fused physics): a straight leg (θ_hip = −90°, θ_knee = 0), which
-lands on its foot and stands, and a bent one, which collapses at impact. The links' centres of
-mass lie on the joint axes (§6.1), so gravity exerts no joint torque and the joints stay (nearly)
+physics backend (MJX and the fused physics): a straight leg (θ_hip = −90°, θ_knee = 0), which lands
+on its foot and stands, and a bent one, which collapses at impact. The links' centres of mass lie on
+the joint axes (docs/leg.md#model), so gravity exerts no joint torque and the joints stay (nearly)
 still until the foot touches the ground.
 """
 
@@ -16,7 +16,7 @@ from tdpo_jax import envs
 
 G, STEPS, DT = 9.81, 8000, 2.5e-4
 STRAIGHT, BENT = (0.4, -np.pi / 2, 0.0), (0.4, -np.pi / 2 + 0.4, -1.0)
-SLIDER_FRICTIONLOSS, SLIDER_DAMPING = 0.55, 0.55  # spec §6.1, joint `slider`
+SLIDER_FRICTIONLOSS, SLIDER_DAMPING = 0.55, 0.55  # docs/leg.md#model, joint `slider`
 
 
 @pytest.fixture(scope="module", params=["mjx", "fused"])

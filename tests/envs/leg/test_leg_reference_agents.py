@@ -1,13 +1,13 @@
 """The reference's own TDPO agents score on our `leg` what they scored on the reference simulator.
 
 The reference logged a normalised discounted payoff of about −7.1 for its final agent (step
-39,997,440,000) and about −72 for an early one (step 80,640,000) (../shared/data/README.md). Over
-256 initial states our env gives −7.16 ± 2.83 and −70.3 ± 10.7 (std over states;
-experiments/results/reference_agents_gpu.json). With 8 states the mean's standard error is about
-1.0 and 3.8, so the bands below are the logged values ± 4 standard errors: a simulator that
-differs in a reward term, a delay or the noise moves the payoffs out of them: the early agent's
-payoff is mostly constraint penalties (−58.5 of −70.3, 77% of steps violate one), the final one's
-the velocity (−3.1), torque-smoothness (−1.9) and foot-offset (−1.6) terms
+39,997,440,000) and about −72 for an early one (step 80,640,000) (docs/leg.md#reference-agents).
+Over 256 initial states our env gives −7.16 ± 2.83 and −70.3 ± 10.7 (std over states;
+experiments/results/reference_agents_gpu.json). With 8 states the mean's standard error is about 1.0
+and 3.8, so the bands below are the logged values ± 4 standard errors: a simulator that differs in a
+reward term, a delay or the noise moves the payoffs out of them: the early agent's payoff is mostly
+constraint penalties (−58.5 of −70.3, 77% of steps violate one), the final one's the velocity
+(−3.1), torque-smoothness (−1.9) and foot-offset (−1.6) terms
 (experiments/results/validate_leg.json).
 """
 

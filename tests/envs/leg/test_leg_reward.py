@@ -1,4 +1,5 @@
-"""The leg's rewards against hand-computed values on constructed states (ENV_LEG.md §6.6, §6.8)."""
+"""The leg's rewards against hand-computed values on constructed states
+(docs/leg.md#dense-reward)."""
 
 import math
 

@@ -1,7 +1,9 @@
-"""The leg's per-step order (ENV_LEG.md §6.3): torque delay, motor, observation and reward delays.
+"""The leg's per-step order (docs/leg.md#step-order-and-delays): torque delay, motor, observation
+and reward delays.
 
-One float64 episode of the 4 kHz leg (shortened to 40 steps) under two command sequences that
-differ by one impulse is recorded once; the tests read the recording against §6.3's predictions.
+One float64 episode of the 4 kHz leg (shortened to 40 steps) under two command sequences that differ
+by one impulse is recorded once; the tests read the recording against
+docs/leg.md#step-order-and-delays.
 """
 
 import importlib.resources
@@ -104,7 +106,8 @@ def test_observation_is_the_state_four_steps_earlier(rec):
 
 
 def hand_reward(qpos: np.ndarray, obs: np.ndarray, tau: np.ndarray, tau_old: np.ndarray) -> float:
-    """§6.6 dense reward from the inferred kinematics (hip = (0, z), links of 0.14 m)."""
+    """The dense reward (docs/leg.md#dense-reward) from the inferred kinematics (hip = (0, z), links
+    of 0.14 m)."""
     z, th, tk = qpos
     knee = np.array([0.0, z]) + 0.14 * np.array([np.cos(th), np.sin(th)])
     foot = knee + 0.14 * np.array([np.cos(th + tk), np.sin(th + tk)])

@@ -1,4 +1,5 @@
-"""The NLR pendulum's terminal reward against an independent numpy computation (§7.2)."""
+"""The NLR pendulum's terminal reward against an independent numpy computation
+(docs/pendulum.md#reward)."""
 
 import math
 
@@ -85,7 +86,8 @@ def test_random_signals_match_numpy(period, offset, std_target):
     "period, band", [(0.5, range(21, 25)), (0.6, range(17, 21)), (0.4, range(26, 31))]
 )
 def test_band_is_open_at_both_edges(period, band):
-    # One pure tone per bin k = 1..100: only the bins listed in §7.2 escape the penalty.
+    # One pure tone per bin k = 1..100: only the bins in docs/pendulum.md#variants escape the
+    # penalty.
     with jax.enable_x64(True):
         tones = jnp.asarray(np.stack([sinusoid(k, 0.0, 0.2) for k in range(1, 101)]))
         config = NLRPendulumConfig(T_des=period)

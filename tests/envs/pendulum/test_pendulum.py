@@ -12,7 +12,8 @@ from tdpo_jax import envs
 
 
 def numpy_gym_step(theta, theta_dot, u, *, max_torque, dt=0.05, g=10.0, max_speed=8.0):
-    """gym 0.15.3 Pendulum-v0.step, written out from ENV_PENDULUM.md §7.1 (m = l = 1)."""
+    """gym 0.15.3 Pendulum-v0.step (m = l = 1), written out from
+    docs/pendulum.md#stand-up-pendulum."""
     u = np.clip(u, -max_torque, max_torque)
     wrapped = ((theta + np.pi) % (2 * np.pi)) - np.pi
     cost = wrapped**2 + 0.1 * theta_dot**2 + 0.001 * u**2
