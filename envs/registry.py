@@ -1,6 +1,8 @@
 """Name registry of tdpo_jax environments: `make(name, **overrides)` and `registered()`.
 
-Entries point at their class lazily ("module:Class"), so listing names never imports MuJoCo.
+Entries point at their class lazily ("module:Class"), so listing names imports no env module (the
+leg's model is loaded on `make`); MuJoCo itself is imported with `tdpo_jax`, since
+`brax.envs.base` imports it.
 A registered name is a class plus the config fields that make it that variant; user overrides
 are applied on top and validated against the class's `default_config()`. Every name is also
 registered with Brax's registry as "tdpo_jax/<name>" (`brax_registry`).
