@@ -1,9 +1,12 @@
 """The deterministic tanh MLP policy μ_θ(o) of the reference (docs/algorithm.md#policy).
 
-Parameters are a plain dict pytree in PyTorch's layout, so the reference's state_dicts load as they
-are: `{"fc1": {"weight": [64, obs], "bias": [64]}, "fc2": {...}, "fc3_mu": {"weight": [act, 64],
-"bias": [act]}}` and each layer computes y = W x + b. Hidden layers use tanh; the output is linear
-(no squashing, no output scale, no action clipping), exactly as xpo/xpo.py and the C++ MLP.
+The network is a flax (linen) module, `MLPPolicy`, whose parameters are a plain dict pytree in
+PyTorch's layout, so the reference's state_dicts load as they are and nothing converts at the
+module boundary: `{"fc1": {"weight": [64, obs], "bias": [64]}, "fc2": {...}, "fc3_mu": {"weight":
+[act, 64], "bias": [act]}}`, and each layer (`TorchDense`) computes y = W x + b. Hidden layers use
+tanh; the output is linear (no squashing, no output scale, no action clipping), exactly as
+xpo/xpo.py and the C++ MLP. `init_policy` / `apply_policy` are the functional face the rest of the
+code uses: `MLPPolicy(...).init` / `.apply` on that dict.
 """
 
 from __future__ import annotations
@@ -11,9 +14,11 @@ from __future__ import annotations
 import io
 import re
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
+import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -31,6 +36,61 @@ def layer_names(num_hidden: int) -> list[str]:
     return [f"fc{i + 1}" for i in range(num_hidden)] + [f"fc{num_hidden + 1}_mu"]
 
 
+def xavier_uniform(gain: float = 1.0) -> Callable[[jax.Array, tuple[int, int], Any], jax.Array]:
+    """PyTorch's `xavier_uniform_` for an [out, in] weight: U(−b, b), b = gain·√(6/(in + out))."""
+
+    def init(key: jax.Array, shape: tuple[int, int], dtype: Any) -> jax.Array:
+        fan_out, fan_in = shape
+        bound = gain * np.sqrt(6.0 / (fan_in + fan_out))
+        return jax.random.uniform(key, shape, dtype, -bound, bound)
+
+    return init
+
+
+class TorchDense(nn.Module):
+    """y = x Wᵀ + b with PyTorch's parameter names and layout: `weight` [out, in], `bias` [out].
+
+    Xavier-uniform weights (`gain`) and zero biases, as the reference initialises them. The
+    weight's key is flax's `params` rng, or `init_key` where the caller splits the keys itself.
+    """
+
+    features: int
+    gain: float = 1.0
+    param_dtype: Any = None  # None: JAX's default float (float64 under x64)
+
+    @nn.compact
+    def __call__(self, x: jax.Array, init_key: jax.Array | None = None) -> jax.Array:
+        dtype = self.param_dtype or jnp.zeros(()).dtype
+        shape = (self.features, x.shape[-1])
+        weight_init = xavier_uniform(self.gain)
+        weight = self.param(
+            "weight", lambda rng: weight_init(rng if init_key is None else init_key, shape, dtype)
+        )
+        bias = self.param("bias", lambda _: jnp.zeros((self.features,), dtype))
+        return x @ weight.T + bias
+
+
+class MLPPolicy(nn.Module):
+    """μ_θ(o) = W_n tanh(… tanh(W₁ o + b₁) …) + b_n: tanh hidden layers fc1 … fc{n−1}, a linear
+    output layer fc{n}_mu with Xavier gain `OUTPUT_GAIN`, for obs of shape [..., obs_size]."""
+
+    hidden_sizes: tuple[int, ...]
+    action_size: int
+    param_dtype: Any = None
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, init_key: jax.Array | None = None) -> jax.Array:
+        """`init_key` (init only): the reference's initialisation, one key of
+        `jax.random.split(init_key, layers)` per layer in order; None: flax's per-layer rngs."""
+        names = layer_names(len(self.hidden_sizes))
+        keys = [None] * len(names) if init_key is None else jax.random.split(init_key, len(names))
+        hidden = obs
+        for name, width, key in zip(names[:-1], self.hidden_sizes, keys[:-1], strict=True):
+            hidden = jnp.tanh(TorchDense(width, 1.0, self.param_dtype, name=name)(hidden, key))
+        output = TorchDense(self.action_size, OUTPUT_GAIN, self.param_dtype, name=names[-1])
+        return output(hidden, keys[-1])
+
+
 def init_policy(
     key: jax.Array,
     obs_size: int,
@@ -41,7 +101,7 @@ def init_policy(
     """Reference initialisation: Xavier-uniform weights (gain 1, output gain 1e-3), zero biases.
 
     Args:
-      key: PRNG key.
+      key: PRNG key, split once per layer (`jax.random.split(key, layers)`), as the reference.
       obs_size, action_size: input and output widths.
       hidden_sizes: widths of the tanh layers (reference: [64, 64]).
       dtype: parameter dtype; defaults to JAX's default float (float64 under x64).
@@ -49,27 +109,14 @@ def init_policy(
       The parameter dict (P = 4610 for 4→64→64→2).
     """
     dtype = dtype or jnp.zeros(()).dtype
-    widths = [obs_size, *hidden_sizes, action_size]
-    names = layer_names(len(hidden_sizes))
-    keys = jax.random.split(key, len(names))
-    params: Params = {}
-    for i, (name, layer_key) in enumerate(zip(names, keys, strict=True)):
-        fan_in, fan_out = widths[i], widths[i + 1]
-        gain = OUTPUT_GAIN if name.endswith("_mu") else 1.0
-        bound = gain * np.sqrt(6.0 / (fan_in + fan_out))
-        weight = jax.random.uniform(layer_key, (fan_out, fan_in), dtype, -bound, bound)
-        params[name] = {"weight": weight, "bias": jnp.zeros((fan_out,), dtype)}
-    return params
+    module = MLPPolicy(tuple(hidden_sizes), action_size, dtype)
+    return module.init(key, jnp.zeros((obs_size,), dtype), init_key=key)["params"]
 
 
 def apply_policy(params: Params, obs: jax.Array) -> jax.Array:
     """μ_θ(o) = W₃ tanh(W₂ tanh(W₁ o + b₁) + b₂) + b₃ for obs of shape [..., obs_size]."""
-    names = sorted(params, key=lambda name: int(name[2:].split("_")[0]))
-    hidden = obs
-    for name in names[:-1]:
-        hidden = jnp.tanh(hidden @ params[name]["weight"].T + params[name]["bias"])
-    out = params[names[-1]]
-    return hidden @ out["weight"].T + out["bias"]
+    _, action_size, hidden = policy_shapes(params)
+    return MLPPolicy(hidden, action_size).apply({"params": params}, obs)
 
 
 def policy_shapes(params: Params) -> tuple[int, int, tuple[int, ...]]:
