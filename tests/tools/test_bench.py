@@ -30,14 +30,23 @@ def test_bench_measures_every_section(result):
     assert {r["lanes"] for r in result["raw"]} == {4, 8}  # the asked lanes and 2N
     for row in result["raw"]:
         assert row["env_steps_per_s"] > 0 and row["step_latency_us"] > 0
-    (tdpo,) = result["tdpo"]
-    phases = [tdpo[k] for k in ("sampling_s", "surrogate_cg_s", "line_search_s", "explorer_s")]
-    assert all(t > 0 for t in phases)
-    assert tdpo["env_steps_per_iteration"] == (2 * 4 + 9 * 24) * 20
-    ceiling = next(r for r in result["raw"] if r["lanes"] == tdpo["sampling_lanes"])
-    assert tdpo["ratio_to_raw"] == pytest.approx(
-        tdpo["train_env_steps_per_s"] / ceiling["env_steps_per_s"]
-    )
+    # the NLR pendulum has a lane model: scan and kernel side by side in raw and tdpo
+    assert {(r["rollout"], r["lanes"]) for r in result["raw"]} == {
+        (rollout, lanes) for rollout in ("scan", "kernel") for lanes in (4, 8)
+    }
+    assert [r["rollout"] for r in result["tdpo"]] == ["scan", "kernel"]
+    for tdpo in result["tdpo"]:
+        phases = [tdpo[k] for k in ("sampling_s", "surrogate_cg_s", "line_search_s", "explorer_s")]
+        assert all(t > 0 for t in phases)
+        assert tdpo["env_steps_per_iteration"] == (2 * 4 + 9 * 24) * 20
+        ceiling = next(
+            r
+            for r in result["raw"]
+            if (r["lanes"], r["rollout"]) == (tdpo["sampling_lanes"], tdpo["rollout"])
+        )
+        assert tdpo["ratio_to_raw"] == pytest.approx(
+            tdpo["train_env_steps_per_s"] / ceiling["env_steps_per_s"]
+        )
     assert [r["seeds"] for r in result["sweep"]] == [1, 2]
     for r in result["sweep"]:  # the paper's 500M env steps at the measured rate, compile included
         assert r["minutes_for_paper_budget"] * 60 > 5e8 / r["train_env_steps_per_s"]
@@ -77,7 +86,7 @@ def test_bench_runs_only_the_sections_asked_in_their_order():
     logged = []
     settings = BenchSettings(
         envs=("pendulum_nlr_v1",), lanes=(4,), raw_steps=5, num_pairs=4, horizon=10, seeds=1,
-        repeats=1, sections=("tdpo", "raw"),
+        repeats=1, sections=("tdpo", "raw"), rollouts=("scan",),
     )  # fmt: skip
     result = run_bench(settings, log=logged.append)
     assert [line.split()[0] for line in logged] == ["tdpo", "raw", "raw"]

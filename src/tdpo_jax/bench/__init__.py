@@ -129,32 +129,29 @@ def raw_env(
 def raw_kernel(
     env_name: str, overrides: dict, lanes: int, steps: int, repeats: int, settle_steps: int = 0
 ) -> dict:
-    """`raw_env` by the rollout kernel: greedy rollouts of settle + steps steps from reset; the
-    latency is the time beyond a settle-only rollout's, per step (the kernel always starts at
-    reset, so the settle steps are timed and subtracted)."""
+    """`raw_env` by the rollout kernel: greedy rollouts of settle + steps steps from reset, all of
+    them timed (the kernel always starts at reset), so the latency is the mean over a whole
+    rollout, the leg's free fall included (`settle_timed` in the row says so)."""
     env = envs.make(env_name, **overrides)
     config, hparams = for_env(env)
     params = init_train_state(env, config, jax.random.PRNGKey(0), hparams).params
     keys = jax.random.split(jax.random.PRNGKey(1), lanes)
     times = jnp.zeros((lanes, 1), jnp.int32)
     greedy = jnp.zeros((lanes, env.action_size))
-
-    def run(horizon: int):
-        fn = jax.jit(lambda k: rollout_kernel.rollouts(
-            env, params, k, times, greedy, horizon=horizon, discount=0.99, window=0
-        ).discounted_return)  # fmt: skip
-        return timed(fn, keys, repeats=repeats)
-
-    compile_s, run_s = run(settle_steps + steps)
-    settle_s = run(settle_steps)[1] if settle_steps else 0.0
+    total = settle_steps + steps
+    fn = jax.jit(lambda k: rollout_kernel.rollouts(
+        env, params, k, times, greedy, horizon=total, discount=0.99, window=0
+    ).discounted_return)  # fmt: skip
+    compile_s, run_s = timed(fn, keys, repeats=repeats)
     return {
         "env": env_name,
         "lanes": lanes,
-        "steps": steps,
+        "steps": total,
         "settle_steps": settle_steps,
+        "settle_timed": True,
         "compile_s": compile_s,
-        "env_steps_per_s": lanes * steps / (run_s - settle_s),
-        "step_latency_us": 1e6 * (run_s - settle_s) / steps,
+        "env_steps_per_s": lanes * total / run_s,
+        "step_latency_us": 1e6 * run_s / total,
     }
 
 
