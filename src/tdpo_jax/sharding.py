@@ -1,4 +1,4 @@
-"""Placing batched work over the local devices: a 1-D `Mesh` whose one axis is the lane axis.
+"""Placing batched work over the devices: a 1-D `Mesh` whose one axis is the lane axis.
 
 Two kinds of batch, two tools:
 
@@ -23,6 +23,16 @@ A lane count that is not a multiple of the device count (or leaves a device one 
 with copies of the last lane and the copies' outputs are dropped: a copy is a valid input (a zero
 would not be: γ = 0, σ = 0), and it makes vmapped loops stop when the lane it copies stops, so no
 lane changes and the only cost is the copies' compute.
+
+Several processes (`tdpo_jax.processes.join`: JAX's multi-controller runtime, e.g. one process
+per machine): the mesh of a sweep or an HPO batch takes the first devices of every process, in
+process order, so the lanes are split over all of them exactly as over as many local devices.
+Every process computes the same host inputs and each places only its own devices' blocks
+(`place_lanes`); each device still runs the one-device program on its block with nothing
+communicated, so a lane's bits do not depend on the number of processes either. Only the
+gather of the results (`gather_lanes`) crosses processes, through an XLA all-gather. One run's
+lanes (`vmap_lanes`) stay on the devices of one process: the host loop around them (`fit`)
+reads its state between chunks, which a state spread over processes would not allow.
 """
 
 from __future__ import annotations
@@ -42,11 +52,15 @@ LANE_AXIS = "lanes"
 Tree = TypeVar("Tree")
 
 
-def lane_mesh(num_devices: int | None = None) -> Mesh:
-    """A 1-D mesh over the first `num_devices` local devices (None: all of them).
+def lane_mesh(num_devices: int | None = None, *, every_process: bool = True) -> Mesh:
+    """A 1-D mesh over the first `num_devices` local devices of every process (None: all).
+
+    With one process (the usual case) these are `jax.local_devices()[:num_devices]`; in a group
+    of processes (`tdpo_jax.processes`), process 0's first devices, then process 1's, and so on
+    (`every_process=False`: this process's only).
 
     Raises:
-      ValueError: num_devices is not in 1 … the number of local devices.
+      ValueError: num_devices is not in 1 … the number of local devices (of every process).
     """
     devices = jax.local_devices()
     count = len(devices) if num_devices is None else num_devices
@@ -55,17 +69,32 @@ def lane_mesh(num_devices: int | None = None) -> Mesh:
             f"devices={num_devices} but this process has {len(devices)} local device(s) "
             f"({describe_devices(devices)}); valid: 1 … {len(devices)}"
         )
-    return Mesh(np.array(devices[:count]), (LANE_AXIS,))
+    if jax.process_count() == 1 or not every_process:
+        return Mesh(np.array(devices[:count]), (LANE_AXIS,))
+    per_process = [
+        sorted((d for d in jax.devices() if d.process_index == p), key=lambda d: d.id)
+        for p in range(jax.process_count())
+    ]
+    short = [p for p, owned in enumerate(per_process) if len(owned) < count]
+    if short:
+        raise ValueError(
+            f"devices={count} but process(es) {short} have fewer local devices; valid: 1 … "
+            f"{min(len(owned) for owned in per_process)} (the smallest process's count)"
+        )
+    return Mesh(np.array([d for owned in per_process for d in owned[:count]]), (LANE_AXIS,))
 
 
 def describe_devices(devices: Sequence[jax.Device] | None = None) -> str:
-    """'platform:kind ×count' for each kind among `devices` (default: all local devices)."""
+    """'platform:kind ×count' for each kind among `devices` (default: all local devices), and
+    ' over N processes' when they belong to more than one process."""
     devices = jax.local_devices() if devices is None else list(devices)
     kinds: dict[str, int] = {}
     for device in devices:
         name = f"{device.platform}:{device.device_kind}"
         kinds[name] = kinds.get(name, 0) + 1
-    return ", ".join(f"{name} ×{count}" for name, count in kinds.items())
+    text = ", ".join(f"{name} ×{count}" for name, count in kinds.items())
+    owners = {device.process_index for device in devices}
+    return text if len(owners) == 1 else f"{text} over {len(owners)} processes"
 
 
 def lane_count(tree: Any) -> int:
@@ -107,8 +136,40 @@ def drop_padding(tree: Tree, lanes: int) -> Tree:
 def place_lanes(tree: Tree, mesh: Mesh) -> Tree:
     """`tree` moved onto `mesh`, every leaf split on its leading (lane) axis (a multiple of
     `mesh.size`): what `shard_lanes` programs take, placed ahead of time so that a timed call
-    moves no data."""
-    return jax.device_put(tree, NamedSharding(mesh, PartitionSpec(LANE_AXIS)))
+    moves no data.
+
+    Over several processes every process holds the whole `tree` (each computed the same host
+    inputs) and puts only the blocks of its own devices (`jax.make_array_from_callback`): no
+    communication.
+    """
+    placed = NamedSharding(mesh, PartitionSpec(LANE_AXIS))
+    if mesh.is_multi_process:
+
+        def place(leaf: Any) -> jax.Array:
+            host = np.asarray(leaf)
+            return jax.make_array_from_callback(host.shape, placed, lambda index: host[index])
+
+        return jax.tree.map(place, tree)
+    return jax.device_put(tree, placed)
+
+
+def gather_lanes(tree: Tree, lanes: int) -> Tree:
+    """The first `lanes` lanes of every leaf of a `shard_lanes` output as host (numpy) arrays,
+    on every process: over several processes through an all-gather of the blocks."""
+    from jax.experimental import multihost_utils
+
+    if all(getattr(leaf, "is_fully_addressable", True) for leaf in jax.tree.leaves(tree)):
+        return jax.device_get(drop_padding(tree, lanes))
+    return drop_padding(multihost_utils.process_allgather(tree, tiled=True), lanes)
+
+
+def process_lanes(lanes: int, mesh: Mesh, process: int | None = None) -> list[int]:
+    """The lanes (of `lanes`, padding left out) that `process` (default: this one) computes when
+    `run_lanes` splits them over `mesh`: those in the blocks of its devices."""
+    process = jax.process_index() if process is None else process
+    block = padded_size(lanes, mesh.size) // mesh.size
+    owners = [device.process_index for device in mesh.devices.flat]
+    return [lane for lane in range(lanes) if owners[lane // block] == process]
 
 
 def shard_lanes(batched_fn: Callable[..., Any], mesh: Mesh) -> Any:
@@ -130,7 +191,8 @@ def shard_lanes(batched_fn: Callable[..., Any], mesh: Mesh) -> Any:
 def run_lanes(
     batched_fn: Callable[..., Any], mesh: Mesh, *args: Any, mark_padding: bool = False
 ) -> Any:
-    """`batched_fn(*args)` with its lanes split over `mesh`, padded as needed, padding dropped.
+    """`batched_fn(*args)` with its lanes split over `mesh`, padded as needed, padding dropped:
+    every lane's outputs as host (numpy) arrays, on every process (`gather_lanes`).
 
     With `mark_padding`, `batched_fn` gets one more (last) argument: a bool per lane, False on
     the padding copies (e.g. to keep their host callbacks quiet).
@@ -140,7 +202,7 @@ def run_lanes(
     padded = pad_lanes(args, size)
     if mark_padding:
         padded = (*padded, jnp.arange(size) < lanes)
-    return drop_padding(shard_lanes(batched_fn, mesh)(*padded), lanes)
+    return gather_lanes(shard_lanes(batched_fn, mesh)(*place_lanes(padded, mesh)), lanes)
 
 
 def vmap_lanes(fn: Callable[..., Any], devices: int) -> Callable[..., Any]:
@@ -152,7 +214,7 @@ def vmap_lanes(fn: Callable[..., Any], devices: int) -> Callable[..., Any]:
     """
     if devices == 1:
         return jax.vmap(fn)
-    mesh = lane_mesh(devices)
+    mesh = lane_mesh(devices, every_process=False)
     if jax.sharding.get_abstract_mesh().manual_axes:
         raise ValueError(
             f"lane_devices={devices} splits one run's rollouts over devices, but this run is a "

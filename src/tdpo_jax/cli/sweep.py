@@ -1,4 +1,9 @@
-"""`python -m tdpo_jax.sweep`: seeds × hyper-parameter grid as one vmapped program; a table."""
+"""`python -m tdpo_jax.sweep`: seeds × hyper-parameter grid as one vmapped program; a table.
+
+With the flags of `cli.processes` it is one process of a group that splits the lanes over every
+process's devices: process 0 prints the table and writes --json and --out-dir/sweep.json, each
+process writes the lane files of its own lanes under --out-dir/lanes.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +14,7 @@ import statistics
 from pathlib import Path
 
 from tdpo_jax.cli import enable_x64, parse_args, parse_env_options, run_or_exit
+from tdpo_jax.cli.processes import GroupFlags, ProcessArgs, join, run_in_group, shared_settings
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,13 +33,17 @@ class SweepArgs:
     """Fixed TDPO settings for every lane as NAME=VALUE (e.g. --set num_pairs=64)."""
     json: Path | None = None
     """Write the full result (every lane's payoff curve) to this JSON file (checked first)."""
+    out_dir: Path | None = None
+    """Write lanes/lane-NNNN.json (a lane's point, summary and payoff curve), sweep.json (as
+    --json) and table.txt here; in a group of processes each writes its own lanes' files."""
     progress_every: int = 10
     """Print the lanes' payoff every this many iterations while the sweep runs (0: never)."""
     x64: bool = False
     """Compute in float64."""
     devices: int | None = None
-    """Local devices the lanes are split over (default: all of `jax.local_devices()`; each lane
-    gets the same bits on any count)."""
+    """Local devices (of every process) the lanes are split over (default: all of
+    `jax.local_devices()`; each lane gets the same bits on any count of devices and processes)."""
+    processes: GroupFlags = ProcessArgs()
 
 
 def parse_grid(items: tuple[str, ...]) -> dict[str, list[float]]:
@@ -54,44 +64,84 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point of `python -m tdpo_jax.sweep`; exits 2 with one line on bad input."""
     args = parse_args(SweepArgs, argv, "python -m tdpo_jax.sweep")
     enable_x64(args.x64)
-    from tdpo_jax import envs
+    grid = run_or_exit(lambda: _check(args))  # what needs no JAX: before joining a group
+    join(args.processes)
+    run_in_group(lambda: _sweep(args, grid))
+
+
+def _check(args: SweepArgs) -> dict[str, list[float]]:
+    grid = parse_grid(args.grid)
+    if args.seeds < 1 or args.iterations < 1 or args.progress_every < 0:
+        raise ValueError(
+            f"--seeds {args.seeds} and --iterations {args.iterations} must be ≥ 1, "
+            f"--progress-every {args.progress_every} ≥ 0"
+        )
+    parse_env_options(args.set, flag="--set")
+    return grid
+
+
+def _sweep(args: SweepArgs, grid: dict[str, list[float]]) -> None:
+    import jax
+
+    from tdpo_jax import envs, processes, sharding
     from tdpo_jax.files import write_atomic
-    from tdpo_jax.rundir.directory import check_output_file
-    from tdpo_jax.sweep import format_table, run_sweep
+    from tdpo_jax.rundir.directory import check_output_dir, check_output_file
+    from tdpo_jax.sweep import format_table, run_sweep, write_lane_files
 
-    def sweep():
-        grid = parse_grid(args.grid)
-        if args.seeds < 1 or args.iterations < 1 or args.progress_every < 0:
-            raise ValueError(
-                f"--seeds {args.seeds} and --iterations {args.iterations} must be ≥ 1, "
-                f"--progress-every {args.progress_every} ≥ 0"
-            )
-        if args.json is not None:
-            check_output_file(args.json, "--json")
-        env = envs.make(args.env)
-        settings = parse_env_options(args.set, flag="--set")
-        lanes = args.seeds * math.prod(len(v) for v in grid.values())
-        progress = LaneProgress(lanes) if args.progress_every else None
-        return run_sweep(
-            env, grid, list(range(args.seeds)), args.iterations, devices=args.devices,
-            progress_fn=progress, progress_every=max(args.progress_every, 1), **settings,
-        )  # fmt: skip
-
-    result = run_or_exit(sweep)
-    print(format_table(result))
+    processes.check_same(shared_settings(args, leave_out=("json", "out_dir")), "flags")
+    leader = jax.process_index() == 0
+    if args.json is not None and leader:
+        check_output_file(args.json, "--json")
+    if args.out_dir is not None:
+        check_output_dir(args.out_dir, "--out-dir")
+    env = envs.make(args.env)
+    settings = parse_env_options(args.set, flag="--set")
+    lanes = args.seeds * math.prod(len(v) for v in grid.values())
+    here = sharding.process_lanes(lanes, sharding.lane_mesh(args.devices))
+    prefix = f"process {jax.process_index()}: " if processes.joined() else ""
+    progress = LaneProgress(len(here), prefix) if args.progress_every and here else None
+    result = run_sweep(
+        env, grid, list(range(args.seeds)), args.iterations, devices=args.devices,
+        progress_fn=progress, progress_every=max(args.progress_every, 1), **settings,
+    )  # fmt: skip
+    if args.out_dir is not None:
+        write_lane_files(result, args.out_dir)
+    if not leader:
+        print(
+            f"process {jax.process_index()} of {jax.process_count()}: lanes {_ranges(here)} "
+            f"trained" + (f", written to {args.out_dir / 'lanes'}" if args.out_dir else "")
+        )
+        return
+    table = format_table(result)
+    print(table)
     print(
         f"{result['lanes']} lanes × {args.iterations} iterations in "
         f"{result['compile_and_run_s']:.1f} s (compile included) on {result['device']}"
     )
     if args.json is not None:
         write_atomic(args.json, json.dumps(result))
+    if args.out_dir is not None:
+        write_atomic(args.out_dir / "sweep.json", json.dumps(result))
+        write_atomic(args.out_dir / "table.txt", table + "\n")
+
+
+def _ranges(lanes: list[int]) -> str:
+    """[0, 1, 2, 5] → '0-2, 5' (none: 'none')."""
+    spans: list[list[int]] = []
+    for lane in lanes:
+        if spans and lane == spans[-1][1] + 1:
+            spans[-1][1] = lane
+        else:
+            spans.append([lane, lane])
+    return ", ".join(f"{a}-{b}" if b > a else f"{a}" for a, b in spans) or "none"
 
 
 class LaneProgress:
     """Collects the per-lane host callbacks of one iteration; prints one line once all came."""
 
-    def __init__(self, lanes: int) -> None:
-        self.lanes = lanes
+    def __init__(self, lanes: int, prefix: str = "") -> None:
+        self.lanes = lanes  # the lanes this process computes (all, with one process)
+        self.prefix = prefix
         self.payoffs: dict[int, list[float]] = {}
 
     def __call__(self, env_steps: int, metrics: dict[str, float]) -> None:
@@ -101,7 +151,8 @@ class LaneProgress:
         if len(payoffs) == self.lanes:
             del self.payoffs[iteration]
             print(
-                f"it {iteration:6d} | {self.lanes} lanes | payoff best {max(payoffs):+.5g}, "
-                f"median {statistics.median(payoffs):+.5g}, worst {min(payoffs):+.5g}",
+                f"{self.prefix}it {iteration:6d} | {self.lanes} lanes | payoff best "
+                f"{max(payoffs):+.5g}, median {statistics.median(payoffs):+.5g}, "
+                f"worst {min(payoffs):+.5g}",
                 flush=True,
             )

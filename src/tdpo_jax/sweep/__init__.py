@@ -6,12 +6,19 @@
 
 Only float hyper-parameters (`HParams` fields) can be swept this way: they are pytree leaves.
 Static settings (`TDPOConfig`: shapes, loop lengths) are fixed for the whole sweep.
+
+In a group of processes (`tdpo_jax.processes.join` first, the same call on every process) the
+lanes are split over every process's devices; every process gets the whole result, and
+`process_lanes` in it names the lanes this process computed (the ones `write_lane_files`
+writes), so that each process writes its own lanes and one the table.
 """
 
 from __future__ import annotations
 
 import itertools
+import json
 import time
+from pathlib import Path
 from typing import Any
 
 import jax
@@ -82,8 +89,8 @@ def run_sweep(
       grid: HParams field → values to try (the Cartesian product is taken).
       seeds: PRNG seeds, each run at every grid point.
       iterations: TDPO iterations per lane.
-      devices: local devices the lanes are split over (None: all; `sharding.run_lanes`). Each
-        lane gets the bits it gets on one device.
+      devices: local devices (of every process) the lanes are split over (None: all;
+        `sharding.run_lanes`). Each lane gets the bits it gets on one device of one process.
       progress_fn: if given, called by a host callback every `progress_every` iterations,
         once per lane (`make_train`'s progress_fn; padding copies stay quiet); off by default.
       **settings: fixed TDPO settings (TDPOConfig or HParams fields) for all lanes.
@@ -92,7 +99,8 @@ def run_sweep(
         devices than there are; before anything is compiled.
     Returns:
       {"points": [{seed, setting..., initial/final/best payoff}], "compile_and_run_s", "lanes",
-       "payoff_curves": [lanes, iterations] list}.
+       "payoff_curves": [lanes, iterations] list, "device", "processes", "process_lanes": the
+       lanes this process computed}.
     """
     if iterations < 1:
         raise ValueError(f"iterations={iterations} must be ≥ 1")
@@ -111,8 +119,8 @@ def run_sweep(
         env, config, iterations, progress_fn=progress_fn, progress_every=progress_every
     )
     _, metrics = sharding.run_lanes(jax.vmap(train), mesh, keys, hparams, mark_padding=True)
-    payoff = np.asarray(jax.device_get(metrics.normalized_payoff))  # [lanes, iterations]
-    rejected = np.asarray(jax.device_get(metrics.rejected)).sum(axis=1)  # [lanes]
+    payoff = np.asarray(metrics.normalized_payoff)  # [lanes, iterations], on the host
+    rejected = np.asarray(metrics.rejected).sum(axis=1)  # [lanes]
     elapsed = time.perf_counter() - start
     for point, curve, n in zip(points, payoff, rejected, strict=True):
         point.update(
@@ -128,7 +136,35 @@ def run_sweep(
         "compile_and_run_s": elapsed,
         "payoff_curves": payoff.tolist(),
         "device": sharding.describe_devices(mesh.devices.flat),
+        "processes": jax.process_count(),
+        "process_lanes": sharding.process_lanes(len(points), mesh),
     }
+
+
+def lane_record(result: dict[str, Any], lane: int) -> dict[str, Any]:
+    """What a lane file holds: the lane's point and summary, its payoff curve, the sweep's size."""
+    return {
+        "lane": lane,
+        **result["points"][lane],
+        "payoff_curve": result["payoff_curves"][lane],
+        "lanes": result["lanes"],
+        "iterations": result["iterations"],
+    }
+
+
+def write_lane_files(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
+    """Writes `out_dir/lanes/lane-NNNN.json` for each lane this process computed (each process of
+    a group writes its own lanes only); returns the paths."""
+    from tdpo_jax.files import write_atomic
+
+    folder = Path(out_dir) / "lanes"
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for lane in result["process_lanes"]:
+        path = folder / f"lane-{lane:04d}.json"
+        write_atomic(path, json.dumps(lane_record(result, lane)))
+        paths.append(path)
+    return paths
 
 
 def format_table(result: dict[str, Any]) -> str:
