@@ -4,6 +4,7 @@ import dataclasses
 import functools
 import json
 import shlex
+import time
 
 import jax
 import numpy as np
@@ -18,6 +19,7 @@ from tdpo_jax.cli.train import train_args_class
 from tdpo_jax.config import for_env
 from tdpo_jax.evaluate import evaluate_policy
 from tdpo_jax.hpo import Lanes, SearchSettings, counted_trials, open_study, run_search
+from tdpo_jax.hpo.storage import HEARTBEAT_ATTR as LAST_HEARTBEAT
 from tdpo_jax.train import fit
 
 
@@ -96,11 +98,14 @@ def test_search_groups_static_values_resumes_and_writes_a_train_config(tmp_path)
 def test_interrupted_trial_is_failed_and_asked_again(tmp_path):
     storage = f"sqlite:///{tmp_path / 'hpo.db'}"
     study, requeued = open_study(storage, "cut", settings())
-    assert requeued == 0
+    assert requeued == []
     cut = study.ask()
     cut.suggest_float("cg_damping", 0.1, 1.0, log=True)  # a search that died mid-batch
     study, requeued = open_study(storage, "cut", settings(trials=9))  # trials may change
-    assert requeued == 1
+    assert requeued == []  # its heartbeat is fresh: another worker may be running it
+    cut.set_user_attr(LAST_HEARTBEAT, time.time() - 121)  # no sign of life for > 120 s
+    study, requeued = open_study(storage, "cut", settings(trials=9))
+    assert requeued == [0]
     trials = study.get_trials()
     assert trials[0].state == optuna.trial.TrialState.FAIL
     assert trials[1].state == optuna.trial.TrialState.WAITING

@@ -1,4 +1,9 @@
-"""`python -m tdpo_jax.hpo`: search TDPO settings with Optuna; the search is `tdpo_jax.hpo`."""
+"""`python -m tdpo_jax.hpo`: search TDPO settings with Optuna; the search is `tdpo_jax.hpo`.
+
+Many such commands (on many machines) may share one study through --storage; with the flags of
+`cli.processes` several processes form one worker whose batches span all their devices
+(process 0 talks to the study and writes --out-dir).
+"""
 
 from __future__ import annotations
 
@@ -9,6 +14,7 @@ from typing import Annotated, Literal
 import tyro
 
 from tdpo_jax.cli import enable_x64, parse_args, parse_env_options, run_or_exit
+from tdpo_jax.cli.processes import GroupFlags, ProcessArgs, join, run_in_group, shared_settings
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,7 +50,10 @@ class HpoArgs:
     eval_discount: float | None = None
     """γ of the score (default: the env's)."""
     storage: Annotated[str | None, tyro.conf.arg(aliases=("--study",))] = None
-    """Optuna storage URL, e.g. sqlite:///hpo.db (resumable); default: in memory."""
+    """Optuna storage: an RDB URL (sqlite:///hpo.db, postgresql://user@host/db) or a journal
+    file (journal:PATH, or a PATH ending in .log / .journal; for a shared file system such as
+    NFS). Resumable, and shared: several commands on one storage work on one study. Default:
+    in memory."""
     study_name: str | None = None
     """Study name in the storage (default: tdpo-<env>)."""
     out_dir: Path | None = None
@@ -59,7 +68,11 @@ class HpoArgs:
     x64: bool = False
     """Compute in float64."""
     devices: int | None = None
-    """Local devices each batch's lanes are split over (default: all)."""
+    """Local devices (of every process) each batch's lanes are split over (default: all)."""
+    stale_after: float = 120.0
+    """Seconds without a heartbeat after which a running trial of the study counts as cut off
+    (its worker died) and is asked again; workers beat every quarter of this."""
+    processes: GroupFlags = ProcessArgs()
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -69,21 +82,26 @@ def main(argv: list[str] | None = None) -> None:
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)  # one line per batch is ours
-    run_or_exit(lambda: _run(args))
+    settings = run_or_exit(lambda: _settings(args))  # what needs no JAX: before joining a group
+    join(args.processes)
+    run_in_group(lambda: _run(args, settings))
 
 
-def _run(args: HpoArgs) -> None:
-    from tdpo_jax import envs
-    from tdpo_jax.hpo import SearchSettings, run_search
-    from tdpo_jax.rundir.directory import check_output_dir
-    from tdpo_jax.sharding import describe_devices, lane_mesh
+def _study_name(args: HpoArgs) -> str:
+    return args.study_name or f"tdpo-{args.env}"
 
-    study_name = args.study_name or f"tdpo-{args.env}"
-    if args.storage is not None and "://" not in args.storage:
+
+def _settings(args: HpoArgs):
+    from tdpo_jax.hpo import SearchSettings
+    from tdpo_jax.hpo.storage import is_journal
+
+    if args.storage is not None and "://" not in args.storage and not is_journal(args.storage):
         raise ValueError(
-            f"--storage {args.storage!r} is not a database URL; for SQLite: "
-            f"sqlite:///{args.storage}"
+            f"--storage {args.storage!r} is not a database URL or a journal file; for SQLite: "
+            f"sqlite:///{args.storage}, for a journal file: journal:{args.storage}"
         )
+    if not args.stale_after > 0:
+        raise ValueError(f"--stale-after {args.stale_after} must be > 0 (seconds)")
     env_options = parse_env_options(args.env_option)
     settings = SearchSettings(
         env=args.env,
@@ -102,17 +120,36 @@ def _run(args: HpoArgs) -> None:
         batch=args.batch,
         sampler_seed=args.sampler_seed,
         enqueue_defaults=args.enqueue_defaults,
-        out_dir=args.out_dir or Path("runs") / f"hpo-{study_name}",
+        out_dir=args.out_dir or Path("runs") / f"hpo-{_study_name(args)}",
         devices=args.devices,
     )
     settings.check()
+    return settings
+
+
+def _run(args: HpoArgs, settings) -> None:
+    import jax
+
+    from tdpo_jax import envs, processes
+    from tdpo_jax.hpo import run_search
+    from tdpo_jax.hpo.storage import open_storage
+    from tdpo_jax.rundir.directory import check_output_dir
+    from tdpo_jax.sharding import describe_devices, lane_mesh
+
+    # Only process 0 talks to the study and writes the outputs: their places may differ.
+    processes.check_same(shared_settings(args, leave_out=("storage", "out_dir")), "flags")
     devices = describe_devices(lane_mesh(args.devices).devices.flat)  # a bad count: refused here
-    env = envs.make(args.env, **env_options)
+    env = envs.make(args.env, **settings.env_options)
+    if jax.process_index() != 0:
+        print(f"tdpo_jax.hpo: process {jax.process_index()} of {jax.process_count()} trains its "
+              f"share of process 0's batches")  # fmt: skip
+        done = run_search(env, settings, None, _study_name(args), stale_after_s=args.stale_after)
+        print(f"process {done['process']}: trained {done['batches']} batch(es); search over")
+        return
+    storage = open_storage(args.storage)  # one that cannot be opened: refused here
     check_output_dir(settings.out_dir, "--out-dir")  # before any trial trains
-    if args.storage is not None and args.storage.startswith("sqlite:///"):
-        Path(args.storage.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
     print(
         f"tdpo_jax.hpo: {args.env} on {devices}; {args.batch} proposals × {args.seeds} seeds "
         f"per batch, {args.iterations} iterations each"
     )
-    run_search(env, settings, args.storage, study_name)
+    run_search(env, settings, storage, _study_name(args), stale_after_s=args.stale_after)

@@ -9,29 +9,45 @@ pytree leaves, so float settings vary per lane. Static `TDPOConfig` settings (nu
 …) change shapes, so proposals are grouped by their static values and each group is one program
 (one compile per group and lane count, cached for later batches). A trial's value is its
 objective averaged over the seeds (`trial`), and the study lives in any Optuna storage
-(SQLite: stop and continue; `--trials` counts the study's finished trials).
+(`hpo.storage`: an RDB URL or a journal file; stop and continue; `--trials` counts the study's
+finished trials).
 
 The sampler is Optuna's TPE with its defaults (as the paper, C.10.3) and the constant liar
 (Optuna 5's default, set explicitly), which keeps the B proposals of one batch apart while their
-results are pending.
+results are pending, and the proposals of other workers of a shared study too. Each batch gets a
+sampler seeded from the search's seed and the number of the batch's first trial
+(`batch_sampler_seed`): a continued study goes on proposing new points instead of replaying the
+first batches' (the seed used to be the same at every start), two workers sharing a study never
+draw with the same seed (trial numbers are unique), and a study grown to N trials in several runs
+equals the one grown in one run.
+
+Several workers may share one study (`hpo.storage`): each asks only what the study still needs
+(`claim_trials`), beats a heartbeat for its running trials and re-queues the trials of a worker
+that stopped beating. Several processes may also form one worker (`tdpo_jax.processes`):
+process 0 talks to the study and sends each batch's proposals to the others, and every process
+trains its share of the batch's lanes.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
+import os
+import socket
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import jax
 import numpy as np
 from brax.envs.base import Env
 
-from tdpo_jax import counter, sharding
+from tdpo_jax import counter, processes, sharding
 from tdpo_jax.config import HParams, TDPOConfig, for_env
 from tdpo_jax.hpo import report as hpo_report
 from tdpo_jax.hpo import space as hpo_space
+from tdpo_jax.hpo import storage as hpo_storage
 from tdpo_jax.hpo.settings import SearchSettings
 from tdpo_jax.hpo.trial import Scoring, make_trial
 from tdpo_jax.sweep import stack_lanes
@@ -40,6 +56,12 @@ try:
     import optuna
 except ImportError as error:  # optuna is the [hpo] extra
     raise ImportError("tdpo_jax.hpo needs optuna: pip install 'tdpo-jax[hpo]'") from error
+
+STALE_AFTER_S = 120.0
+"""A RUNNING trial without a heartbeat for this long was cut off, and is asked again."""
+
+SIGNATURE_WAIT_S = 10.0
+"""How long a worker that loads a study just created by another waits for its signature."""
 
 
 def dimensions(env: Env, settings: SearchSettings) -> list[hpo_space.Dimension]:
@@ -64,24 +86,49 @@ def scoring(env: Env, settings: SearchSettings) -> Scoring:
     )
 
 
+def batch_sampler_seed(seed: int, first_trial: int) -> int:
+    """The TPE seed of the batch whose first trial is number `first_trial` (module docstring)."""
+    return int(np.random.SeedSequence([seed, first_trial]).generate_state(1)[0])
+
+
+def make_sampler(seed: int) -> optuna.samplers.TPESampler:
+    return optuna.samplers.TPESampler(seed=seed, constant_liar=True)
+
+
 def open_study(
-    storage: str | None, study_name: str, settings: SearchSettings
-) -> tuple[optuna.Study, int]:
-    """Creates or loads the study; returns it and the number of interrupted trials re-queued.
+    storage: str | optuna.storages.BaseStorage | None,
+    study_name: str,
+    settings: SearchSettings,
+    *,
+    first_params: dict[str, Any] | None = None,
+    stale_after_s: float = STALE_AFTER_S,
+) -> tuple[optuna.Study, list[int]]:
+    """Creates or loads the study; returns it and the numbers of the cut-off trials re-queued.
+
+    The worker that creates the study enqueues `first_params` (the env defaults: the paper's
+    first guess) and then stores the settings' signature; a worker that loads a study waits a
+    little for that signature, so that workers started together agree on one first trial and
+    every one of them compares its settings with the study's.
 
     Raises:
-      ValueError: the stored study was made with other settings (its signature differs).
+      ValueError: the stored study was made with other settings (its signature differs), or
+        the storage cannot be opened.
     """
-    sampler = optuna.samplers.TPESampler(seed=settings.sampler_seed, constant_liar=True)
-    study = optuna.create_study(
-        storage=storage,
-        study_name=study_name,
-        sampler=sampler,
-        direction="maximize",
-        load_if_exists=True,
-    )
+    if isinstance(storage, str):
+        storage = hpo_storage.open_storage(storage)
+    sampler = make_sampler(settings.sampler_seed)
+    try:
+        study = optuna.create_study(
+            storage=storage, study_name=study_name, sampler=sampler, direction="maximize"
+        )
+        created = True
+    except optuna.exceptions.DuplicatedStudyError:
+        study = optuna.load_study(study_name=study_name, storage=storage, sampler=sampler)
+        created = False
     signature = settings.signature()
-    stored = study.user_attrs.get("signature")
+    if created and first_params is not None:
+        study.enqueue_trial(first_params, user_attrs={"env_defaults": True})
+    stored = None if created else _stored_signature(study)
     if stored is None:
         study.set_user_attr("signature", signature)
     elif stored != signature:
@@ -90,13 +137,55 @@ def open_study(
             f"study {study_name!r} was made with other settings (stored, now): {diff}; "
             "rerun with the stored settings, or start a new study with --study-name"
         )
-    # A trial left RUNNING was cut off (Ctrl-C, a lost session): fail it (without a "failure"
-    # reason, so it does not count as finished) and ask its point again.
-    stale = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
-    for trial in stale:
-        study.tell(trial.number, state=optuna.trial.TrialState.FAIL)
-        study.enqueue_trial(trial.params, user_attrs={"requeued_from": trial.number})
-    return study, len(stale)
+    if study.direction != optuna.study.StudyDirection.MAXIMIZE:
+        raise ValueError(f"study {study_name!r} minimises; this search maximises its objective")
+    return study, hpo_storage.requeue_stale(study, stale_after_s)
+
+
+def _stored_signature(study: optuna.Study) -> dict[str, Any] | None:
+    """The study's signature, waiting up to SIGNATURE_WAIT_S for a creator that is still
+    setting it up (None after that: a creator that died; or a study made without one)."""
+    deadline = time.monotonic() + SIGNATURE_WAIT_S
+    while (stored := study.user_attrs.get("signature")) is None and time.monotonic() < deadline:
+        if study.get_trials(deepcopy=False):
+            break  # trials but no signature: an old study, not one being set up
+        time.sleep(0.2)
+    return stored
+
+
+def claim_trials(
+    study: optuna.Study, want: int, target: int, stale_after_s: float = STALE_AFTER_S
+) -> list[optuna.Trial]:
+    """Asks up to `want` trials, no more than the study still needs: `target` minus its finished
+    trials minus those running with a live heartbeat (this worker's and other workers').
+
+    Workers that ask at the same moment can both see room for the last trials: `keep_within`
+    then closes the ones beyond the target, so that no trial is trained twice or lost.
+    """
+    alive, _ = hpo_storage.running_trials(study, stale_after_s)
+    room = target - counted_trials(study) - len(alive)
+    if room <= 0:
+        return []
+    asked = [study.ask() for _ in range(min(want, room))]
+    return keep_within(study, asked, target, stale_after_s)
+
+
+def keep_within(
+    study: optuna.Study, asked: list[optuna.Trial], target: int, stale_after_s: float
+) -> list[optuna.Trial]:
+    """The trials of `asked` among the study's first `target` (its finished trials, then the
+    running ones in trial-number order); each other one is closed at once, before it has any
+    parameter, as a FAIL trial marked `surplus` (not counted, left out of the reports)."""
+    alive, _ = hpo_storage.running_trials(study, stale_after_s)
+    finished = counted_trials(study)
+    kept = []
+    for trial in asked:
+        if finished + sum(t.number <= trial.number for t in alive) <= target:
+            kept.append(trial)
+        else:
+            trial.set_user_attr("surplus", True)
+            study.tell(trial, state=optuna.trial.TrialState.FAIL)
+    return kept
 
 
 class Lanes:
@@ -126,6 +215,7 @@ class Lanes:
         points = [{"seed": seed, **p} for p in proposals for seed in seeds]
         lanes = stack_lanes(points, base)  # (keys, hparams), padded to a multiple of the devices
         lanes = sharding.pad_lanes(lanes, sharding.padded_size(len(points), self.mesh.size))
+        lanes = sharding.place_lanes(lanes, self.mesh)  # each process: its own devices' blocks
         cache_key = (config, len(points))
         if cache_key not in self.compiled:
             start = time.perf_counter()
@@ -133,8 +223,7 @@ class Lanes:
             program = sharding.shard_lanes(trial, self.mesh).lower(*lanes).compile()
             self.compiled[cache_key] = program
             self.compile_s += time.perf_counter() - start
-        outputs = self.compiled[cache_key](*lanes)
-        outputs = jax.device_get(sharding.drop_padding(outputs, len(points)))
+        outputs = sharding.gather_lanes(self.compiled[cache_key](*lanes), len(points))
         shape = (len(proposals), len(seeds))
         scores = np.asarray(outputs.scores, np.float64).reshape(*shape, -1)
         per_seed = scores[..., -1] if self.settings.objective == "final" else scores.max(-1)
@@ -186,43 +275,128 @@ def tell(study: optuna.Study, trial: optuna.Trial, result: dict[str, Any], batch
 def run_search(
     env: Env,
     settings: SearchSettings,
-    storage: str | None,
+    storage: str | optuna.storages.BaseStorage | None,
     study_name: str,
     log: Callable[[str], None] = print,
+    *,
+    stale_after_s: float = STALE_AFTER_S,
 ) -> dict[str, Any]:
     """Runs batches until the study holds `settings.trials` finished trials; writes the outputs.
 
+    Several workers (commands, machines) may run it on one study at once: each asks only what
+    the study still needs, waits while the last trials are the other workers' and takes over
+    those whose worker stops beating (`stale_after_s`). In a group of processes
+    (`tdpo_jax.processes`) every process calls it: process 0 talks to the study and writes the
+    outputs, the others train their share of each batch.
+
     Returns:
-      `report.write_outputs`'s summary (best value, settings, command, file paths).
+      `report.write_outputs`'s summary (best value, settings, command, file paths); on a
+      process other than 0, {"process": its index, "batches": the batches it trained}.
     """
     settings.check()
+    if not stale_after_s > 0:
+        raise ValueError(f"stale_after_s={stale_after_s} must be > 0 (seconds)")
     dims = dimensions(env, settings)
-    study, requeued = open_study(storage, study_name, settings)
-    log(f"study {study_name!r} in {storage or 'memory (not resumable)'}; searching:")
-    for line in hpo_space.describe(dims):
-        log(f"  {line}")
-    if requeued:
-        log(f"re-queued {requeued} trial(s) left running by an interrupted search")
-    if settings.enqueue_defaults and not study.trials:
-        defaults = hpo_space.search_params(dims, _env_values(env, settings, dims))
-        if defaults is not None:  # the paper seeded its HPO with the central setting (C.10.1)
-            study.enqueue_trial(defaults, user_attrs={"env_defaults": True})
     lanes = Lanes(env, settings)
-    batch = max((t.user_attrs.get("batch", 0) for t in study.get_trials(deepcopy=False)), default=0)
-    while (done := counted_trials(study)) < settings.trials:
+    if jax.process_index() != 0:
+        return _follow(lanes)
+    return _lead(env, settings, dims, lanes, storage, study_name, log, stale_after_s)
+
+
+def _lead(env, settings, dims, lanes, storage, study_name, log, stale_after_s) -> dict[str, Any]:
+    """Process 0's (or the only process's) part of `run_search`. What only process 0 does runs
+    `_alone()`: the other processes of a group wait for its next message meanwhile."""
+    with _alone():
+        first = None
+        if settings.enqueue_defaults:  # the paper seeded its HPO with the central setting (C.10.1)
+            first = hpo_space.search_params(dims, _env_values(env, settings, dims))
+        study, requeued = open_study(
+            storage, study_name, settings, first_params=first, stale_after_s=stale_after_s
+        )
+        log(f"study {study_name!r} in {hpo_storage.describe(storage)}; searching:")
+        for line in hpo_space.describe(dims):
+            log(f"  {line}")
+        if requeued:
+            log(f"re-queued trial(s) {requeued}, cut off in an interrupted search")
+        worker = f"{socket.gethostname()}:{os.getpid()}"
+        trials = study.get_trials(deepcopy=False)
+        batch = max((t.user_attrs.get("batch", 0) for t in trials), default=0)
+    beat_s = stale_after_s / 4
+    while True:
+        with _alone():
+            if again := hpo_storage.requeue_stale(study, stale_after_s):
+                log(f"re-queued trial(s) {again}: their worker gave no sign for {stale_after_s} s")
+            trials = claim_trials(study, settings.batch, settings.trials, stale_after_s)
+            if not trials and counted_trials(study) >= settings.trials:
+                break
+        if not trials:  # the last trials are other workers': wait, take over the cut-off ones
+            _announce({"wait": True})
+            time.sleep(min(beat_s, 5.0))
+            continue
         batch += 1
         start, compile_before = time.perf_counter(), lanes.compile_s
-        trials = [study.ask() for _ in range(min(settings.batch, settings.trials - done))]
-        proposals = [hpo_space.suggest(trial, dims) for trial in trials]
-        results, num_groups = evaluate_batch(lanes, proposals)
-        for trial, proposal, result in zip(trials, proposals, results, strict=True):
-            trial.set_user_attr("settings", json.loads(json.dumps(proposal)))
-            tell(study, trial, result, batch)
-        hpo_report.write_outputs(study, env, settings, dims, study_name)  # a cut run keeps these
-        log(_progress_line(study, trials, num_groups, start, lanes.compile_s - compile_before))
+        try:
+            with _alone():
+                seed = batch_sampler_seed(settings.sampler_seed, trials[0].number)
+                study.sampler = make_sampler(seed)
+                proposals = [hpo_space.suggest(trial, dims) for trial in trials]
+            _announce({"proposals": proposals})
+            with hpo_storage.Heartbeat(trials, interval_s=beat_s) as heartbeat:
+                results, num_groups = evaluate_batch(lanes, _decoded(proposals))
+        except BaseException:  # cut off here (Ctrl-C, a lost process): ask them again at once
+            cut = {t.number for t in trials}
+            hpo_storage.requeue(study, [t for t in study.get_trials() if t.number in cut])
+            raise
+        with _alone():
+            for trial, proposal, result in zip(trials, proposals, results, strict=True):
+                if trial.number in heartbeat.lost:
+                    log(f"trial {trial.number} was taken over by another worker; result dropped")
+                    continue
+                trial.set_user_attr("settings", json.loads(json.dumps(proposal)))
+                trial.set_user_attr("worker", worker)
+                tell(study, trial, result, batch)
+            hpo_report.write_outputs(study, env, settings, dims, study_name)  # a cut run keeps
+            log(_progress_line(study, trials, num_groups, start, lanes.compile_s - compile_before))
+    _announce({"done": True})
     summary = hpo_report.write_outputs(study, env, settings, dims, study_name)
     log(hpo_report.format_best(summary))
     return summary
+
+
+@contextlib.contextmanager
+def _alone() -> Iterator[None]:
+    """Work of process 0 alone: if it fails, the other processes (waiting for the next message)
+    are told to stop with the reason instead of waiting for ever."""
+    try:
+        yield
+    except Exception as error:
+        _announce({"error": (str(error).strip().splitlines() or [type(error).__name__])[0]})
+        raise
+
+
+def _follow(lanes: Lanes) -> dict[str, Any]:
+    """A process other than 0: trains its share of every batch process 0 announces."""
+    batches = 0
+    while True:
+        message = processes.broadcast(None)
+        if "error" in message:
+            raise ValueError(f"process 0 stopped the search: {message['error']}")
+        if message.get("done"):
+            return {"process": jax.process_index(), "batches": batches}
+        if "proposals" in message:
+            evaluate_batch(lanes, _decoded(message["proposals"]))
+            batches += 1
+
+
+def _announce(message: dict[str, Any]) -> None:
+    """Process 0's message to the other processes of a group (nothing with one process)."""
+    if jax.process_count() > 1:
+        processes.broadcast(message)
+
+
+def _decoded(proposals: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Proposals as every process sees them after the broadcast (JSON's lists as tuples)."""
+    return [{k: tuple(v) if isinstance(v, list) else v for k, v in p.items()} for p in proposals]
 
 
 def _env_values(env: Env, settings: SearchSettings, dims: list) -> dict[str, Any]:
@@ -233,7 +407,8 @@ def _env_values(env: Env, settings: SearchSettings, dims: list) -> dict[str, Any
 
 
 def counted_trials(study: optuna.Study) -> int:
-    """Trials that count towards --trials: complete, or failed with a reason (not cut off)."""
+    """Trials that count towards --trials: complete, or failed with a reason (not cut off, not
+    a surplus ask)."""
     return sum(
         t.state == optuna.trial.TrialState.COMPLETE
         or (t.state == optuna.trial.TrialState.FAIL and "failure" in t.user_attrs)

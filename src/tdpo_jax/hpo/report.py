@@ -27,9 +27,12 @@ if TYPE_CHECKING:
 
 
 def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
-    """One JSON-ready dict per trial, in trial order."""
+    """One JSON-ready dict per trial, in trial order; the empty surplus asks of workers that
+    asked at the same moment (`hpo.claim_trials`) left out."""
     rows = []
     for trial in study.get_trials(deepcopy=False):
+        if trial.user_attrs.get("surplus"):
+            continue
         rows.append(
             {
                 "number": trial.number,
