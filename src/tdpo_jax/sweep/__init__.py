@@ -28,6 +28,7 @@ from brax.envs.base import Env
 
 from tdpo_jax import sharding
 from tdpo_jax.config import HParams, for_env
+from tdpo_jax.files import write_atomic
 from tdpo_jax.train import make_train
 from tdpo_jax.train.sinks import ProgressFn
 
@@ -142,9 +143,11 @@ def run_sweep(
 
 
 def lane_record(result: dict[str, Any], lane: int) -> dict[str, Any]:
-    """What a lane file holds: the lane's point and summary, its payoff curve, the sweep's size."""
+    """What a lane file holds: the lane's point and summary, its payoff curve, the sweep's size
+    and the process that computed it."""
     return {
         "lane": lane,
+        "process": jax.process_index(),
         **result["points"][lane],
         "payoff_curve": result["payoff_curves"][lane],
         "lanes": result["lanes"],
@@ -155,8 +158,6 @@ def lane_record(result: dict[str, Any], lane: int) -> dict[str, Any]:
 def write_lane_files(result: dict[str, Any], out_dir: str | Path) -> list[Path]:
     """Writes `out_dir/lanes/lane-NNNN.json` for each lane this process computed (each process of
     a group writes its own lanes only); returns the paths."""
-    from tdpo_jax.files import write_atomic
-
     folder = Path(out_dir) / "lanes"
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
