@@ -57,29 +57,31 @@ def lane_mesh(num_devices: int | None = None, *, every_process: bool = True) -> 
 
     With one process (the usual case) these are `jax.local_devices()[:num_devices]`; in a group
     of processes (`tdpo_jax.processes`), process 0's first devices, then process 1's, and so on
-    (`every_process=False`: this process's only).
+    (None: as many of each as the process with the fewest has, so that every process builds the
+    same mesh; `every_process=False`: this process's devices only).
 
     Raises:
       ValueError: num_devices is not in 1 … the number of local devices (of every process).
     """
     devices = jax.local_devices()
-    count = len(devices) if num_devices is None else num_devices
-    if not 1 <= count <= len(devices):
-        raise ValueError(
-            f"devices={num_devices} but this process has {len(devices)} local device(s) "
-            f"({describe_devices(devices)}); valid: 1 … {len(devices)}"
-        )
     if jax.process_count() == 1 or not every_process:
+        count = len(devices) if num_devices is None else num_devices
+        if not 1 <= count <= len(devices):
+            raise ValueError(
+                f"devices={num_devices} but this process has {len(devices)} local device(s) "
+                f"({describe_devices(devices)}); valid: 1 … {len(devices)}"
+            )
         return Mesh(np.array(devices[:count]), (LANE_AXIS,))
     per_process = [
         sorted((d for d in jax.devices() if d.process_index == p), key=lambda d: d.id)
         for p in range(jax.process_count())
     ]
-    short = [p for p, owned in enumerate(per_process) if len(owned) < count]
-    if short:
+    fewest = min(len(owned) for owned in per_process)
+    count = fewest if num_devices is None else num_devices
+    if not 1 <= count <= fewest:
         raise ValueError(
-            f"devices={count} but process(es) {short} have fewer local devices; valid: 1 … "
-            f"{min(len(owned) for owned in per_process)} (the smallest process's count)"
+            f"devices={num_devices} but the processes have {[len(o) for o in per_process]} "
+            f"local device(s); valid: 1 … {fewest} (the fewest of any process)"
         )
     return Mesh(np.array([d for owned in per_process for d in owned[:count]]), (LANE_AXIS,))
 

@@ -105,7 +105,10 @@ def test_a_trial_without_a_heartbeat_for_too_long_is_asked_again_once():
 @pytest.mark.parametrize(
     "url, message",
     [
-        ("hpo.db", "not a database URL or a journal file; for SQLite: sqlite:///hpo.db"),
+        (
+            "hpo.db",
+            "not a database URL; for SQLite: sqlite:///hpo.db, or a journal file: journal:hpo.db",
+        ),
         ("nosuch://x", "cannot be opened: NoSuchModuleError"),
         ("postgresql://nobody@localhost/none", "cannot be opened:"),
         ("sqlite:////proc/none/x.db", "cannot be opened:"),

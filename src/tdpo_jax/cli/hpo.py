@@ -97,8 +97,8 @@ def _settings(args: HpoArgs):
 
     if args.storage is not None and "://" not in args.storage and not is_journal(args.storage):
         raise ValueError(
-            f"--storage {args.storage!r} is not a database URL or a journal file; for SQLite: "
-            f"sqlite:///{args.storage}, for a journal file: journal:{args.storage}"
+            f"--storage {args.storage!r} is not a database URL; for SQLite: "
+            f"sqlite:///{args.storage}, or a journal file: journal:{args.storage}"
         )
     if not args.stale_after > 0:
         raise ValueError(f"--stale-after {args.stale_after} must be > 0 (seconds)")

@@ -6,11 +6,15 @@ Files under `SearchSettings.out_dir`, rewritten after every batch:
                         "env_options", "seed", "config", "hparams", "x64"): `train --config` input
     best_trial.json     the best trial, the search settings and the equivalent train command
     hpo_progress.png    objective per trial and the best so far
+
+Each file is replaced whole (`files.write_atomic`): workers that share a study and an out_dir
+rewrite them in turn, and a reader never sees half a file.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import shlex
 from pathlib import Path
@@ -19,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 from brax.envs.base import Env
 
 from tdpo_jax.config import for_env
+from tdpo_jax.files import write_atomic
 
 if TYPE_CHECKING:
     import optuna
@@ -92,7 +97,7 @@ def write_outputs(
     out = Path(settings.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows = trial_rows(study)
-    (out / "trials.json").write_text(json.dumps(rows, indent=1))
+    write_atomic(out / "trials.json", json.dumps(rows, indent=1))
     plot_progress(rows, out / "hpo_progress.png", title=f"{settings.env}: {study_name}")
     complete = [row for row in rows if row["state"] == "COMPLETE"]
     summary: dict[str, Any] = {
@@ -119,9 +124,11 @@ def write_outputs(
         best_settings=best["settings"],
         train_command=train_command(settings, values),
     )
-    (out / "best_config.json").write_text(json.dumps(train_config(env, settings, values), indent=2))
+    write_atomic(
+        out / "best_config.json", json.dumps(train_config(env, settings, values), indent=2)
+    )
     summary["files"]["best_config"] = str(out / "best_config.json")
-    (out / "best_trial.json").write_text(json.dumps(summary, indent=2))
+    write_atomic(out / "best_trial.json", json.dumps(summary, indent=2))
     return summary
 
 
@@ -170,5 +177,7 @@ def plot_progress(rows: list[dict[str, Any]], path: Path, title: str) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    image = io.BytesIO()
+    fig.savefig(image, format="png", dpi=110)
+    write_atomic(path, image.getvalue())
     plt.close(fig)

@@ -53,8 +53,8 @@ def open_storage(url: str | None) -> optuna.storages.BaseStorage | None:
             return optuna.storages.JournalStorage(backend)
         if "://" not in url:
             raise ValueError(
-                f"--storage {url!r} is not a database URL or a journal file; for SQLite: "
-                f"sqlite:///{url}, for a journal file: {JOURNAL_PREFIX}{url}"
+                f"--storage {url!r} is not a database URL; for SQLite: "
+                f"sqlite:///{url}, or a journal file: {JOURNAL_PREFIX}{url}"
             )
         engine = {}
         if url.startswith(("postgresql", "mysql")):  # an unreachable server: fail in seconds
