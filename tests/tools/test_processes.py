@@ -3,6 +3,7 @@ on the CPU: a localhost coordinator, Gloo collectives) against one process: ever
 bits, each process its own lanes' files, process 0 alone the table, the JSON and the study."""
 
 import json
+import os
 import socket
 from concurrent.futures import ThreadPoolExecutor
 
@@ -25,14 +26,23 @@ def free_port():
         return probe.getsockname()[1]
 
 
-def run_group(module, count, *args, cwd, per_process=lambda i: [], timeout=600):
-    """`count` processes of one group (localhost coordinator), started together; their runs."""
+def run_group(module, count, *args, cwd, per_process=lambda i: [], slurm=False, timeout=600):
+    """`count` processes of one group (localhost coordinator), started together; their runs.
+    With `slurm`, each learns the group as under `srun` (SLURM_* variables and --cluster)."""
     port = free_port()
 
     def one(i):
-        group = ["--coordinator", f"localhost:{port}", "--num-processes", str(count)]
-        return run_module(module, *args, *group, "--process-id", str(i), *per_process(i),
-                          cwd=cwd, timeout=timeout)  # fmt: skip
+        if slurm:  # JAX's SLURM detection: the first node of the step, the port JAX is told
+            env = {**os.environ, "SLURM_JOB_ID": "4321", "SLURM_STEP_NODELIST": "localhost",
+                   "SLURM_NTASKS": str(count), "SLURM_PROCID": str(i), "SLURM_LOCALID": str(i),
+                   "JAX_COORDINATOR_PORT": str(port)}  # fmt: skip
+            group = ["--cluster"]
+        else:
+            env = None
+            group = ["--coordinator", f"localhost:{port}", "--num-processes", str(count),
+                     "--process-id", str(i)]  # fmt: skip
+        return run_module(module, *args, *group, *per_process(i), cwd=cwd, env=env,
+                          timeout=timeout)  # fmt: skip
 
     with ThreadPoolExecutor(count) as pool:
         return list(pool.map(one, range(count)))
@@ -47,11 +57,13 @@ def one_process_sweep(tmp_path_factory):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("count", [2, 4])
-def test_sweep_over_processes_gives_every_lane_the_one_process_bits(count, one_process_sweep,
-                                                                    tmp_path):  # fmt: skip
+@pytest.mark.parametrize("count, slurm", [(2, True), (4, False)], ids=["2-slurm", "4-flags"])
+def test_a_sweep_over_processes_gives_each_lane_one_process_bits(count, slurm, tmp_path,
+                                                                 one_process_sweep):  # fmt: skip
+    """2 processes told the group by SLURM's variables (as `srun ... --cluster`), 4 by flags."""
     reference, reference_stdout = one_process_sweep
-    runs = run_group("tdpo_jax.sweep", count, *SWEEP, "--out-dir", "out", cwd=tmp_path)
+    runs = run_group("tdpo_jax.sweep", count, *SWEEP, "--out-dir", "out", cwd=tmp_path,
+                     slurm=slurm)  # fmt: skip
     for i, run in enumerate(runs):
         assert run.returncode == 0, f"process {i}: {run.stderr[-3000:]}"
     result = json.loads((tmp_path / "out" / "sweep.json").read_text())
