@@ -105,10 +105,10 @@ def open_study(
 ) -> tuple[optuna.Study, list[int]]:
     """Creates or loads the study; returns it and the numbers of the cut-off trials re-queued.
 
-    The worker that creates the study enqueues `first_params` (the env defaults: the paper's
-    first guess) and then stores the settings' signature; a worker that loads a study waits a
-    little for that signature, so that workers started together agree on one first trial and
-    every one of them compares its settings with the study's.
+    The worker that creates the study stores the settings' signature and then enqueues
+    `first_params` (the env defaults: the paper's first guess), so only one worker of several
+    started together enqueues them; a worker that loads a study waits a little for the
+    signature, so that every one of them compares its settings with the study's.
 
     Raises:
       ValueError: the stored study was made with other settings (its signature differs), or
@@ -126,8 +126,6 @@ def open_study(
         study = optuna.load_study(study_name=study_name, storage=storage, sampler=sampler)
         created = False
     signature = settings.signature()
-    if created and first_params is not None:
-        study.enqueue_trial(first_params, user_attrs={"env_defaults": True})
     stored = None if created else _stored_signature(study)
     if stored is None:
         study.set_user_attr("signature", signature)
@@ -137,6 +135,8 @@ def open_study(
             f"study {study_name!r} was made with other settings (stored, now): {diff}; "
             "rerun with the stored settings, or start a new study with --study-name"
         )
+    if created and first_params is not None:  # after the signature: see _stored_signature
+        study.enqueue_trial(first_params, user_attrs={"env_defaults": True})
     if study.direction != optuna.study.StudyDirection.MAXIMIZE:
         raise ValueError(f"study {study_name!r} minimises; this search maximises its objective")
     return study, hpo_storage.requeue_stale(study, stale_after_s)
@@ -144,7 +144,8 @@ def open_study(
 
 def _stored_signature(study: optuna.Study) -> dict[str, Any] | None:
     """The study's signature, waiting up to SIGNATURE_WAIT_S for a creator that is still
-    setting it up (None after that: a creator that died; or a study made without one)."""
+    setting it up (None after that: a creator that died; at once for a study that has trials
+    but no signature: one made before signatures, since a creator stores it first)."""
     deadline = time.monotonic() + SIGNATURE_WAIT_S
     while (stored := study.user_attrs.get("signature")) is None and time.monotonic() < deadline:
         if study.get_trials(deepcopy=False):
