@@ -53,7 +53,7 @@ def test_a_continued_study_proposes_new_points_and_equals_one_grown_at_once(tmp_
     monkeypatch.setattr(hpo, "Lanes", SharedLanes)
     env = SmoothOscillator(horizon=10, fixed_init=False)
     quiet = dict(log=lambda _: None)
-    search = settings(out_dir=tmp_path / "out", enqueue_defaults=False)
+    search = settings(out_dir=tmp_path / "out", enqueue_defaults=False, iterations=1)
     continued = f"sqlite:///{tmp_path / 'continued.db'}"
     run_search(env, search, continued, "s", **quiet)
     run_search(env, dataclasses.replace(search, trials=6), continued, "s", **quiet)

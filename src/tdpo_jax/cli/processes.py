@@ -95,6 +95,8 @@ def run_in_group(fn: Callable[[], Any]) -> Any:
 
     try:
         return fn()
+    except SystemExit as stop:  # a message was printed already
+        _flush_and_end(stop.code if isinstance(stop.code, int) else 1)
     except KeyboardInterrupt:
         _say("interrupted; the other processes of the group stop as well")
         _flush_and_end(130)
