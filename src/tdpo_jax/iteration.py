@@ -116,11 +116,8 @@ def make_iteration(
     env: Env, config: TDPOConfig
 ) -> Callable[[TrainState, HParams], tuple[TrainState, IterationMetrics]]:
     """Returns the pure `iteration(state, hparams) -> (state, metrics)`."""
-    if config.rollout == "kernel" and not rollout_kernel.supports(env):
-        raise ValueError(
-            f"rollout='kernel' needs an env with a lane model (the leg with fused physics and the "
-            f"pendulums have one); {type(env).__name__} has none: use rollout='scan'"
-        )
+    if config.rollout == "kernel":
+        rollout_kernel.lane_model(env)  # refuses an env the kernel cannot run, before tracing
     increment = steps_per_iteration(config, env.action_size)
 
     def iteration(state: TrainState, hparams: HParams) -> tuple[TrainState, IterationMetrics]:

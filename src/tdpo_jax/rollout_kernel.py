@@ -30,6 +30,17 @@ DEFAULT_BLOCK = 32  # lanes per program; ≥ 16 for Triton's dot
 MIN_DOT = 16  # Triton's smallest dot dimension
 
 
+def lane_model(env: Env) -> Any:
+    """`env`'s `LaneModel`; raises a ValueError saying so when it has none."""
+    model = env.lane_model() if callable(getattr(env, "lane_model", None)) else None
+    if model is None:
+        raise ValueError(
+            f"rollout='kernel' needs an env with a lane model (the leg with fused physics and the "
+            f"pendulums have one); {type(env).__name__} has none: use rollout='scan'"
+        )
+    return model
+
+
 def supports(env: Env) -> bool:
     """Whether `env` has a lane model (the kernel can run it)."""
     return callable(getattr(env, "lane_model", None)) and env.lane_model() is not None
@@ -123,12 +134,7 @@ def rollouts(
     """
     from jax.experimental import pallas as pl  # imported here: only kernel users need Pallas
 
-    model = env.lane_model() if callable(getattr(env, "lane_model", None)) else None
-    if model is None:
-        raise ValueError(
-            f"rollout='kernel' needs an env with a lane model (the leg with fused physics and the "
-            f"pendulums have one); {type(env).__name__} has none: use rollout='scan'"
-        )
+    model = lane_model(env)
     if block < MIN_DOT or block & (block - 1):
         raise ValueError(f"block must be a power of 2 ≥ {MIN_DOT}, got {block}")
     interpret = jax.default_backend() == "cpu" if interpret is None else interpret
@@ -143,7 +149,7 @@ def rollouts(
 
     def rows(columns: list[jax.Array], row_dtype) -> jax.Array:  # [R_pad, M_pad]
         matrix = jnp.stack([c.astype(row_dtype) for c in columns] or [jnp.zeros(num_lanes)])
-        matrix = matrix.astype(row_dtype)
+        matrix = matrix.astype(row_dtype)  # the empty case's zeros are the default float
         matrix = jnp.pad(matrix, ((0, _pow2(matrix.shape[0]) - matrix.shape[0]), (0, 0)))
         # extra lanes replay lane 0 (a valid episode, so no NaN), and are dropped at the end
         return jnp.concatenate(
