@@ -97,9 +97,7 @@ def raw_env(
     The timed scan starts after `settle_steps` untimed steps from reset: the leg falls for its
     first ~0.3 s (1200 steps at 4 kHz) and the contact solver only works once it has landed.
     """
-    env = envs.make(env_name, **overrides)
-    config, hparams = for_env(env)
-    params = init_train_state(env, config, jax.random.PRNGKey(0), hparams).params
+    env, params = _env_and_initial_policy(env_name, overrides)
 
     def scan(states, length: int):
         def step(state, _):
@@ -115,15 +113,7 @@ def raw_env(
     if settle_steps:
         states, _ = jax.jit(scan, static_argnums=1)(states, settle_steps)
     compile_s, run_s = timed(jax.jit(lambda s: scan(s, steps)[1]), states, repeats=repeats)
-    return {
-        "env": env_name,
-        "lanes": lanes,
-        "steps": steps,
-        "settle_steps": settle_steps,
-        "compile_s": compile_s,
-        "env_steps_per_s": lanes * steps / run_s,
-        "step_latency_us": 1e6 * run_s / steps,
-    }
+    return _raw_row(env_name, lanes, steps, settle_steps, compile_s, run_s)
 
 
 def raw_kernel(
@@ -132,9 +122,7 @@ def raw_kernel(
     """`raw_env` by the rollout kernel: greedy rollouts of settle + steps steps from reset, all of
     them timed (the kernel always starts at reset), so the latency is the mean over a whole
     rollout, the leg's free fall included (`settle_timed` in the row says so)."""
-    env = envs.make(env_name, **overrides)
-    config, hparams = for_env(env)
-    params = init_train_state(env, config, jax.random.PRNGKey(0), hparams).params
+    env, params = _env_and_initial_policy(env_name, overrides)
     keys = jax.random.split(jax.random.PRNGKey(1), lanes)
     times = jnp.zeros((lanes, 1), jnp.int32)
     greedy = jnp.zeros((lanes, env.action_size))
@@ -143,15 +131,29 @@ def raw_kernel(
         env, params, k, times, greedy, horizon=total, discount=0.99, window=0
     ).discounted_return)  # fmt: skip
     compile_s, run_s = timed(fn, keys, repeats=repeats)
+    row = _raw_row(env_name, lanes, total, settle_steps, compile_s, run_s)
+    return {**row, "settle_timed": True}
+
+
+def _env_and_initial_policy(env_name: str, overrides: dict) -> tuple[Any, dict]:
+    """The env and TDPO's initial policy for it (seed 0), as both raw benchmarks drive it."""
+    env = envs.make(env_name, **overrides)
+    config, hparams = for_env(env)
+    return env, init_train_state(env, config, jax.random.PRNGKey(0), hparams).params
+
+
+def _raw_row(
+    env_name: str, lanes: int, steps: int, settle_steps: int, compile_s: float, run_s: float
+) -> dict:
+    """One raw-throughput row: `steps` timed batched steps of `lanes` lanes took `run_s`."""
     return {
         "env": env_name,
         "lanes": lanes,
-        "steps": total,
+        "steps": steps,
         "settle_steps": settle_steps,
-        "settle_timed": True,
         "compile_s": compile_s,
-        "env_steps_per_s": lanes * total / run_s,
-        "step_latency_us": 1e6 * run_s / total,
+        "env_steps_per_s": lanes * steps / run_s,
+        "step_latency_us": 1e6 * run_s / steps,
     }
 
 
