@@ -21,6 +21,7 @@ import numpy as np
 from tdpo_jax.fields import check_dataclass, check_ranges, check_value
 
 PerturbationMode = Literal["reference", "coverage"]
+BranchSampling = Literal["horizon", "alive", "rewrap"]
 RolloutMethod = Literal["scan", "kernel"]
 
 
@@ -44,6 +45,16 @@ class TDPOConfig:
     """'reference': t ~ Geometric(1−γ) wrapped, one Gaussian offset on all action dims for L steps.
     'coverage': Theorem 3.1: one action dim, one step, every (t, j) pair once, weighted by γ^t
     (then num_pairs and window are ignored: N = T·dim A, L = 1)."""
+    branch_sampling: BranchSampling = "horizon"
+    """How reference-mode branch times t_i are drawn; it matters only where an episode can end
+    before T (docs/algorithm.md#branch-times). 'horizon': t̃ mod (T − L + 1), t̃ ~ Geometric(1 − γ)
+    (the reference's roller path, xpo.py:1285-1292); a t_i at or after the base episode's end
+    gives Â = 0 exactly, a wasted pair. 'alive': the same law conditioned on t_i < A_i, the base
+    rollout's alive steps, with sample weight c_i = P(t < A_i) under that law, so the gradient's
+    expectation is the same as 'horizon' and its variance no larger. 'rewrap': the reference's
+    stepper path for Gym envs (xpo.py:1347-1381): a t_i ≥ A_i is replaced by t̃ mod (A_i − L + 1),
+    weight 1 (not the same expectation: short episodes and early steps weigh more). 'alive' and
+    'rewrap' run the N/K base rollouts once more, first, to learn A_i (N + 2N/K rollouts)."""
     hidden_sizes: tuple[int, ...] = (64, 64)
     """Policy tanh layer widths (reference: dnn actor [64, 64])."""
     cg_max_iterations: int = 11
@@ -140,6 +151,7 @@ def validate_config(config: TDPOConfig) -> None:
     n = config.num_pairs
     k_ok = config.branches_per_base >= 1 and n % config.branches_per_base == 0
     k_ok = k_ok and (config.branches_per_base == 1 or config.perturbation == "reference")
+    reference = config.perturbation == "reference"
     ranges = {
         "horizon": (lambda v: v >= 1, "an integer ≥ 1"),
         "num_pairs": (lambda v: v >= 1, "an integer ≥ 1"),
@@ -147,6 +159,10 @@ def validate_config(config: TDPOConfig) -> None:
         "branches_per_base": (
             lambda _: k_ok,
             f"≥ 1, dividing num_pairs={n}, and 1 unless perturbation='reference'",
+        ),
+        "branch_sampling": (
+            lambda v: v == "horizon" or reference,
+            "'horizon' unless perturbation='reference' (coverage mode visits every t)",
         ),
         "hidden_sizes": (
             lambda v: len(v) >= 1 and all(w >= 1 for w in v),

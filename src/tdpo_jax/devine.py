@@ -30,7 +30,8 @@ class DeVineBatch(NamedTuple):
     advantage: jax.Array  # [N]  Â = Q_pert(t_i) − Q_base(t_i)
     offset: jax.Array  # [N, act]  ε, the perturbation (explorer data)
     branch_time: jax.Array  # [N]  t_i
-    sample_weight: jax.Array  # [N]  1 (reference); N·γ^{t_i} (coverage, Theorem 3.1)
+    sample_weight: jax.Array  # [N]  c_i: 1 (reference); N·γ^{t_i} (coverage, Theorem 3.1);
+    # P(t < A_i) (reference with branch_sampling='alive': the alive steps' share of the law)
     base_discounted_return: jax.Array  # [N]  η of the base trajectories (at payoff_discount)
     base_undiscounted_return: jax.Array  # [N]
     base_steps: jax.Array  # [N]  steps before done (reference: done_steps); 0 for a shared base
@@ -38,9 +39,12 @@ class DeVineBatch(NamedTuple):
 
 
 def num_rollouts(config: TDPOConfig, action_size: int) -> int:
-    """Rollouts of one DeVine batch: N perturbed + N/K base (2N for the reference's K = 1)."""
+    """Rollouts of one DeVine batch: N perturbed + N/K base (2N for the reference's K = 1), and
+    N/K more where branch_sampling runs the bases first to learn their alive steps."""
     num, _ = num_samples(config, action_size)
-    return num + num // config.branches_per_base
+    bases = num // config.branches_per_base
+    first_pass = bases if config.branch_sampling != "horizon" else 0
+    return num + bases + first_pass
 
 
 def num_samples(config: TDPOConfig, action_size: int) -> tuple[int, int]:
@@ -50,13 +54,75 @@ def num_samples(config: TDPOConfig, action_size: int) -> tuple[int, int]:
     return config.num_pairs, config.window
 
 
+def geometric_draws(key: jax.Array, num: int, discount: jax.Array) -> jax.Array:
+    """t̃ ~ Geometric(1 − γ) on {1, 2, …} [num] (mean 1/(1 − γ)), the draw behind every t_i."""
+    return jax.random.geometric(key, 1.0 - discount, (num,), dtype=jnp.int32)
+
+
 def branch_times(key: jax.Array, num: int, discount: jax.Array, horizon: int, window: int):
     """t = t̃ mod (T − L + 1) with t̃ ~ Geometric(1 − γ) on {1, 2, …} (xpo.py:1285-1292).
 
     About e^{−T(1−γ)} of the mass wraps around to small t; index 0 is essentially never chosen.
     """
-    draws = jax.random.geometric(key, 1.0 - discount, (num,), dtype=jnp.int32)
-    return jnp.mod(draws, horizon - window + 1)
+    return jnp.mod(geometric_draws(key, num, discount), horizon - window + 1)
+
+
+def branch_time_cdf(discount: jax.Array, horizon: int, window: int, dtype) -> jax.Array:
+    """F(t) = P(t_i ≤ t) [T − L + 1] of `branch_times`' law, in closed form.
+
+    With M = T − L + 1, P(t) = (1 − γ)γ^{t−1}/(1 − γ^M) for 1 ≤ t < M and P(0) = (1 − γ)γ^{M−1}/
+    (1 − γ^M) (t̃ = M, 2M, …), so F(t) = ((1 − γ)γ^{M−1} + 1 − γ^t)/(1 − γ^M); 1 − γ^t as
+    −expm1(t·log γ), exact to rounding where γ^t ≈ 1.
+    """
+    m = horizon - window + 1
+    p = 1.0 - jnp.asarray(discount, dtype)
+    log_discount = jnp.log1p(-p)  # the parameterisation jax.random.geometric samples with
+    steps = jnp.arange(m, dtype=dtype)
+    wrapped = p * jnp.exp((m - 1) * log_discount)
+    return (wrapped - jnp.expm1(steps * log_discount)) / -jnp.expm1(m * log_discount)
+
+
+def alive_branch_times(
+    key: jax.Array, alive: jax.Array, discount: jax.Array, horizon: int, window: int, dtype
+) -> tuple[jax.Array, jax.Array]:
+    """`branch_times`' law conditioned on t_i < A_i, and the importance weight c_i = P(t < A_i).
+
+    A pair with t_i ≥ A_i (the base episode has ended: every later reward is padded to 0 in both
+    runs) has Â_i = 0, so the 'horizon' estimator's expectation given the initial state is
+    Σ_{t<A'} P(t) f(t) = F(A' − 1)·E_{t∼P(·|t<A')}[f(t)], A' = min(A, T − L + 1). Sampling from the
+    conditional law and weighting by c_i = F(A'_i − 1) keeps it, and the second moment shrinks:
+    E[(c f)²] = c·E_P[f²] ≤ E_P[f²] (docs/algorithm.md#branch-times).
+
+    Args:
+      key: PRNG key of the draws.
+      alive: [N] A_i ≥ 1, steps of pair i's base rollout before `done` (`RolloutResult.steps`).
+      discount, horizon, window, dtype: γ, T, L and the float type of the weights.
+    Returns:
+      (t_i [N] int32 in [0, min(A_i, T − L + 1)), c_i [N] in (0, 1]).
+    """
+    cdf = branch_time_cdf(discount, horizon, window, dtype)
+    last = jnp.clip(alive, 1, cdf.shape[0]) - 1  # the largest allowed t, A' − 1
+    mass = cdf[last]
+    # inverse CDF: the first t with F(t) > u·F(A' − 1); the clip only catches rounding up at u ≈ 1
+    uniform = jax.random.uniform(key, alive.shape, dtype)
+    times = jnp.searchsorted(cdf, uniform * mass, side="right")
+    return jnp.minimum(times, last).astype(jnp.int32), mass
+
+
+def rewrap_branch_times(draws: jax.Array, alive: jax.Array, horizon: int, window: int):
+    """The reference's stepper path (xpo.py:1347-1381): t = t̃ mod (T − L + 1), and where the
+    episode ended first (t ≥ A) it is replayed with t = t̃ mod (A − L + 1), so the window fits in
+    the alive steps. An episode shorter than L (A − L + 1 ≤ 0, a division by zero or a negative
+    index there) gets t = 0.
+
+    Args:
+      draws: [N] t̃ (`geometric_draws`); alive: [N] A_i (`RolloutResult.steps`).
+    Returns:
+      t_i [N] int32.
+    """
+    times = jnp.mod(draws, horizon - window + 1)
+    rewrapped = jnp.mod(draws, jnp.maximum(alive - window + 1, 1))
+    return jnp.where(times >= alive, rewrapped, times).astype(jnp.int32)
 
 
 def sample(
@@ -82,19 +148,6 @@ def sample(
     num, window = num_samples(config, action_size)
     std = jnp.exp(log_std)
     key_time, key_noise, key_reset = jax.random.split(key, 3)
-    if config.perturbation == "coverage":
-        # Theorem 3.1: every (t, j) once, a'_t − a_t = σ e_j for one step, one fixed initial state.
-        times = jnp.repeat(jnp.arange(config.horizon, dtype=jnp.int32), action_size)
-        dims = jnp.tile(jnp.arange(action_size), config.horizon)
-        offsets = jax.nn.one_hot(dims, action_size, dtype=std.dtype) * std
-        base_keys = jnp.broadcast_to(key_reset, (num, *key_reset.shape))
-        weights = num * hparams.discount ** times.astype(std.dtype)
-    else:
-        # reference: one N(0, I) draw per pair scaled by σ, on all action dims at once, held L steps
-        times = branch_times(key_time, num, hparams.discount, config.horizon, window)
-        offsets = jax.random.normal(key_noise, (num, action_size), std.dtype) * std
-        base_keys = jax.random.split(key_reset, num // config.branches_per_base)
-        weights = jnp.ones((num,), std.dtype)
 
     def run(reset_key, branch_time, offset):
         return rollout(
@@ -121,7 +174,39 @@ def sample(
         )
     else:
         lanes = sharding.vmap_lanes(run, config.lane_devices)
+    if config.perturbation == "coverage":
+        # Theorem 3.1: every (t, j) once, a'_t − a_t = σ e_j for one step, one fixed initial state.
+        times = jnp.repeat(jnp.arange(config.horizon, dtype=jnp.int32), action_size)
+        dims = jnp.tile(jnp.arange(action_size), config.horizon)
+        offsets = jax.nn.one_hot(dims, action_size, dtype=std.dtype) * std
+        base_keys = jnp.broadcast_to(key_reset, (num, *key_reset.shape))
+        weights = num * hparams.discount ** times.astype(std.dtype)
+    else:
+        # reference: one N(0, I) draw per pair scaled by σ, on all action dims at once, held L steps
+        offsets = jax.random.normal(key_noise, (num, action_size), std.dtype) * std
+        base_keys = jax.random.split(key_reset, num // config.branches_per_base)
+        times, weights = _reference_times(lanes, base_keys, key_time, offsets, config, hparams)
     return _paired_batch(lanes, base_keys, times, offsets, weights, config.branches_per_base)
+
+
+def _reference_times(lanes, base_keys, key, offsets, config: TDPOConfig, hparams: HParams):
+    """Reference mode's (t_i [N], c_i [N]) by `config.branch_sampling`. 'alive' and 'rewrap'
+    first run the greedy bases (`lanes`, the batched rollout) to learn their alive steps A_i."""
+    num, dtype = config.num_pairs, offsets.dtype
+    if config.branch_sampling == "horizon":
+        times = branch_times(key, num, hparams.discount, config.horizon, config.window)
+        return times, jnp.ones((num,), dtype)
+    num_base = base_keys.shape[0]
+    zero_times = jnp.zeros((num_base, 1), jnp.int32)
+    greedy = lanes(base_keys, zero_times, jnp.zeros((num_base, offsets.shape[1]), dtype))
+    alive = jnp.repeat(greedy.steps, config.branches_per_base)  # pair i = (i // K, i % K)
+    if config.branch_sampling == "alive":
+        return alive_branch_times(
+            key, alive, hparams.discount, config.horizon, config.window, dtype
+        )
+    draws = geometric_draws(key, num, hparams.discount)
+    times = rewrap_branch_times(draws, alive, config.horizon, config.window)
+    return times, jnp.ones((num,), dtype)
 
 
 def _paired_batch(run_lanes, base_keys, times, offsets, weights, k: int) -> DeVineBatch:

@@ -149,8 +149,12 @@ def make_iteration(
             search_gain = jnp.zeros((), flat.dtype)
         new_explorer = state.explorer
         if config.adaptive_exploration and config.perturbation == "reference":
+            # 'alive' pairs carry c_i = P(t < A_i): the same weighting keeps this expectation too
+            advantage = batch.advantage
+            if config.branch_sampling == "alive":
+                advantage = batch.sample_weight * advantage
             new_explorer = explorer.update_explorer(
-                state.explorer, batch.offset, batch.advantage, hparams.explorer_lr
+                state.explorer, batch.offset, advantage, hparams.explorer_lr
             )
         # --- non-finite guard (tdpo_jax.guard): a NaN/inf anywhere rejects the whole update ---
         nonfinite = guard.nonfinite_mask(

@@ -2,6 +2,7 @@
 
 * `SmoothOscillator`: smooth (no clipping, no wrap-around); the algorithm's tests.
 * `Integrator`: easy to learn in a few thousand steps; the baselines' short trainings.
+* `FallingPole`: smooth, but terminates early (as Brax's inverted_pendulum); branch sampling.
 """
 
 from __future__ import annotations
@@ -87,6 +88,45 @@ class Integrator(Env):
     @property
     def observation_size(self) -> int:
         return 1
+
+    @property
+    def action_size(self) -> int:
+        return 1
+
+    @property
+    def backend(self) -> str:
+        return "jax"
+
+
+class FallingPole(Env):
+    """An unstable pole, x'' = x + u (explicit Euler, dt 0.1), reward 1 − x² per step, `done` once
+    |x| > 1: early termination, as Brax's inverted_pendulum, with a smooth reward. x₀ ~ U[−0.5, 0.5]
+    and v₀ = 0, so an unsteered episode ends after 13 to 40 steps or more."""
+
+    def __init__(self, horizon: int = 40):
+        self.horizon = horizon
+
+    @property
+    def tdpo_defaults(self) -> dict:
+        return {"horizon": self.horizon, "discount": 0.95}
+
+    def reset(self, rng: jax.Array) -> State:
+        x = jax.random.uniform(rng, (), minval=-0.5, maxval=0.5)
+        zero = jnp.zeros_like(x)
+        return State((x, zero), jnp.stack([x, zero]), zero, zero, {}, {})
+
+    def step(self, state: State, action: jax.Array) -> State:
+        x, v = state.pipeline_state
+        v = v + 0.1 * (x + action[0])
+        x = x + 0.1 * v
+        done = (jnp.abs(x) > 1.0).astype(x.dtype)
+        return state.replace(
+            pipeline_state=(x, v), obs=jnp.stack([x, v]), reward=1 - x**2, done=done
+        )
+
+    @property
+    def observation_size(self) -> int:
+        return 2
 
     @property
     def action_size(self) -> int:
