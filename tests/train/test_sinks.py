@@ -59,15 +59,15 @@ def test_flat_rows_and_metrics_jsonl_keep_their_names(trained):
 def test_jsonl_sink_never_leaves_half_a_line(tmp_path, monkeypatch):
     path = tmp_path / "m.jsonl"
     sink = sinks.JsonlSink(path)
-    sink(1, {"train/iteration": 1.0, "train/normalized_payoff": -1.0})
+    sink.append([{"iteration": 1, "normalized_payoff": -1.0}])
     before = path.read_bytes()
 
     def full_disk(fd):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(sinks.os, "fsync", full_disk)
+    monkeypatch.setattr(sinks.jsonl.os, "fsync", full_disk)
     with pytest.raises(OSError, match="No space left on device"):
-        sink(2, {"train/iteration": 2.0, "train/normalized_payoff": -0.5})
+        sink.append([{"iteration": 2, "normalized_payoff": -0.5}])
     assert path.read_bytes() == before and sink.offset == len(before)
 
 
@@ -136,3 +136,128 @@ def test_log_targets_are_checked():
     assert sinks.parse_log_targets("none") == ()
     with pytest.raises(ValueError, match="unknown target.*'tensorbord'"):
         sinks.parse_log_targets("tensorbord")
+
+
+class Recording:
+    """A sink that keeps what it is given."""
+
+    def __init__(self):
+        self.calls, self.closed = [], False
+
+    def __call__(self, env_steps, metrics):
+        self.calls.append(env_steps)
+
+    def close(self):
+        self.closed = True
+
+
+def test_a_guarded_sink_that_fails_stalls_or_cannot_open_is_dropped_with_one_warning():
+    import threading
+    import time
+
+    warnings = []
+    ok = Recording()
+    guarded = sinks.GuardedSink("ok", lambda: ok, 5.0, warnings.append)
+    for step in (1, 2, 3):
+        guarded(step, {"time/chunk_end": 1.0})
+    guarded.close()
+    assert ok.calls == [1, 2, 3] and ok.closed and warnings == []
+
+    class FullDisk(Recording):
+        def __call__(self, env_steps, metrics):
+            raise OSError(27, "File too large")
+
+    release = threading.Event()
+
+    class Stalled(Recording):
+        def __call__(self, env_steps, metrics):
+            release.wait()  # a disk or a server that does not answer
+
+    def cannot_open():
+        raise OSError(13, "Permission denied", "tb/events")
+
+    for name, open_sink in (("full", FullDisk), ("stalled", Stalled), ("closed", cannot_open)):
+        guarded = sinks.GuardedSink(name, open_sink, 0.2, warnings.append)
+        start = time.monotonic()
+        guarded(1, {})
+        time.sleep(0.3)
+        guarded(2, {})  # sees the failure or the stall: dropped, returns at once
+        guarded(3, {})
+        guarded.close()
+        assert time.monotonic() - start < 2
+    release.set()
+    assert warnings == [
+        "warning: the full sink is dropped (it failed: File too large); training goes on and "
+        "metrics.jsonl keeps every row",
+        "warning: the stalled sink is dropped (it has not returned for 0.2 s); training goes on "
+        "and metrics.jsonl keeps every row",
+        "warning: the closed sink is dropped (it failed: Permission denied: tb/events); training "
+        "goes on and metrics.jsonl keeps every row",
+    ]
+    failing = sinks.SinkSet([FullDisk(), ok], warnings.append)
+    failing(4, {})
+    failing(5, {})
+    assert ok.calls[-2:] == [4, 5] and "FullDisk sink is dropped" in warnings[-1]
+
+
+def test_a_run_goes_on_when_tensorboard_hits_a_full_disk_and_another_sink_stalls(
+    tmp_path, monkeypatch, capsys
+):
+    import threading
+
+    from tdpo_jax.train import run
+    from tdpo_jax.train.options import RunOptions
+    from tdpo_jax.train.sinks import registry
+
+    writes = []
+    original = sinks.TensorBoardSink.__call__
+
+    def full_after_two(self, env_steps, metrics):
+        writes.append(env_steps)
+        if len(writes) > 2:
+            raise OSError(27, "File too large")
+        original(self, env_steps, metrics)
+
+    release = threading.Event()
+
+    class Stalled(Recording):
+        def __call__(self, env_steps, metrics):
+            release.wait()
+
+    monkeypatch.setattr(sinks.TensorBoardSink, "__call__", full_after_two)
+    stalled = registry.Registration("stalled", "a test sink", lambda context: Stalled(), None)
+    monkeypatch.setitem(registry._REGISTRY, "stalled", stalled)
+    # The summary is built from the rows in memory: a new run never reads metrics.jsonl back.
+    monkeypatch.setattr(run, "read_rows", lambda path: pytest.fail("read metrics.jsonl back"))
+    env = SmoothOscillator(horizon=10, fixed_init=False)
+    config, hparams = for_env(env, **SMALL)
+    options = RunOptions(chunk_size=2, log=("tensorboard", "stalled"), sink_timeout_s=0.5)
+    _, summary = run.run_training(
+        env, config, hparams, seed=0, env_name="oscillator", num_iterations=6,
+        run_dir=tmp_path / "run", options=options,
+    )  # fmt: skip
+    release.set()
+    err = capsys.readouterr().err
+    assert "warning: the tensorboard sink is dropped (it failed: File too large)" in err
+    assert "warning: the stalled sink is dropped" in err
+    assert summary["iterations"] == 6 and summary["initial_normalized_payoff"] is not None
+    lines = (tmp_path / "run/metrics.jsonl").read_text().splitlines()
+    assert [json.loads(line)["iteration"] for line in lines] == list(range(1, 7))
+    assert (tmp_path / "run/policy.npz").exists()
+
+
+def test_the_registry_names_every_sink_and_takes_new_ones(monkeypatch):
+    from tdpo_jax.train.sinks import registry
+
+    assert {"tensorboard", "wandb"} <= set(sinks.registered())
+
+    @sinks.register("csv_test", "a sink a test registers")
+    def open_csv(context):
+        return Recording()
+
+    try:
+        assert sinks.parse_log_targets("tensorboard,csv_test") == ("tensorboard", "csv_test")
+        with pytest.raises(ValueError, match="valid: csv_test, tensorboard, wandb"):
+            sinks.parse_log_targets("nope")
+    finally:
+        del registry._REGISTRY["csv_test"]
