@@ -122,7 +122,8 @@ def test_only_the_cli_parses_argv_or_sets_jax_flags():
     assert offenders == {}
     scanned = {str(p.relative_to(root)) for p in library}
     assert {f"src/tdpo_jax/{c}/__init__.py" for c in COMMANDS} <= scanned  # commands' library
-    assert _cli_uses(root / "src/tdpo_jax/cli/__init__.py") == ["import tyro", "jax.config.update"]
+    uses = set(_cli_uses(root / "src/tdpo_jax/cli/__init__.py"))
+    assert uses == {"import tyro", "sys.argv", "jax.config.update"}
 
 
 def test_every_command_package_only_hands_over_to_its_cli_module():

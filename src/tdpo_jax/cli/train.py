@@ -8,8 +8,8 @@ the reference's values; `--help` after `--env NAME` shows that env's values as t
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
-import os
 import sys
 import types
 import typing
@@ -18,7 +18,15 @@ from typing import Annotated, Any
 
 import tyro
 
-from tdpo_jax.cli import enable_x64, exit_with_error, parse_args, parse_env_options, run_or_exit
+from tdpo_jax.cli import (
+    NON_FINITE,
+    enable_x64,
+    exit_with_error,
+    given_flags,
+    parse_args,
+    parse_env_options,
+    run_or_exit,
+)
 
 
 def _flag(help: str, hint: str | None = None, metavar: str | None = None) -> Any:
@@ -84,33 +92,32 @@ class RunArgs:
     x64: bool = False
     """Compute in float64, as the reference does (slower on GPUs); --resume keeps the run's."""
     env_option: tuple[str, ...] = ()
-    """Environment config overrides as KEY=VALUE (e.g. --env-option dt=0.01)."""
-    log: Annotated[
-        str | None,
-        _flag("Extra metric sinks, comma-separated: tensorboard (<run_dir>/tensorboard), wandb "
-              "(`pip install wandb`; project from WANDB_PROJECT), or none. stdout and "
-              "metrics.jsonl are always written.", "(default: tensorboard)", "TARGETS"),
-    ] = None  # fmt: skip
-    checkpoint: bool = True
-    """Save checkpoints (the whole TrainState, orbax) in <run_dir>/checkpoint; needed to resume."""
-    checkpoint_every_s: Annotated[
-        float | None,
-        _flag("Save a checkpoint when this many wall seconds passed since the last one.",
-              "(default: 600)", "FLOAT"),
-    ] = None  # fmt: skip
-    checkpoint_every: Annotated[
-        int | None,
-        _flag("Also save every this many iterations (chunks end on them).",
-              "(default: by wall time only)", "INT"),
-    ] = None  # fmt: skip
-    keep_checkpoints: Annotated[
-        int | None, _flag("How many of the latest checkpoints to keep.", "(default: 3)", "INT")
-    ] = None
-    max_rejections: Annotated[
-        int | None,
-        _flag("Stop with an error after this many consecutive iterations rejected for NaN/inf "
-              "values.", "(default: 10)", "INT"),
-    ] = None  # fmt: skip
+    """Environment config overrides as KEY=VALUE (e.g. --env-option dt=0.01 max_torque=1.5; a
+    repeated --env-option adds to the earlier ones)."""
+
+
+def run_flag_fields() -> list[tuple]:
+    """(flag, type with help, default) for every `RunOptions` field: the run flags, generated
+    from the options object as the TDPO flags are from TDPOConfig and HParams. A flag's default
+    is the option's; whether it was given at all is read from argv (`given_flags`), so that
+    `--resume` keeps the run's own options unless a flag changes one."""
+    from tdpo_jax.train.options import run_flags
+
+    fields = []
+    for flag, _, hint, help_text, default_hint in run_flags():
+        default = _option_defaults()[flag]
+        if flag == "log":  # a comma-separated string on the command line
+            hint, default = str, ",".join(default)
+            help_text += " Available: " + ", ".join(_sink_names()) + "."
+        argument = _flag(help_text, default_hint, None if hint is bool else metavar(hint))
+        fields.append((flag, Annotated[hint, argument], dataclasses.field(default=default)))
+    return fields
+
+
+def _sink_names() -> list[str]:
+    from tdpo_jax.train.sinks import registered
+
+    return list(registered())
 
 
 def tdpo_flag_fields(env_defaults: dict[str, Any] | None, env_name: str | None) -> list[tuple]:
@@ -161,10 +168,10 @@ def metavar(hint: Any) -> str:
 
 
 def train_args_class(env_defaults: dict[str, Any] | None = None, env_name: str | None = None):
-    """The flag dataclass: `RunArgs` plus one optional flag per TDPO setting."""
-    cls = dataclasses.make_dataclass(
-        "TrainArgs", tdpo_flag_fields(env_defaults, env_name), bases=(RunArgs,), frozen=True
-    )
+    """The flag dataclass: `RunArgs`, one flag per run option and one optional flag per TDPO
+    setting."""
+    fields = [*run_flag_fields(), *tdpo_flag_fields(env_defaults, env_name)]
+    cls = dataclasses.make_dataclass("TrainArgs", fields, bases=(RunArgs,), frozen=True)
     cls.__doc__ = RunArgs.__doc__
     return cls
 
@@ -196,67 +203,55 @@ def peek_env_defaults(argv: list[str]) -> tuple[str | None, dict[str, Any] | Non
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of `python -m tdpo_jax.train`; exits 2 with one line on bad input, 3 when
-    training stops on non-finite values, 130 / 143 after SIGINT / SIGTERM (state saved)."""
+    training stops on non-finite values, 4 when the run's files cannot be written, 130 / 143
+    after SIGINT / SIGTERM (state saved)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     env_name, env_defaults = (
         peek_env_defaults(argv) if "--help" in argv or "-h" in argv else (None, None)
     )
-    args = parse_args(
-        train_args_class(env_defaults, env_name),
-        argv,
-        "python -m tdpo_jax.train",
-        " ".join(RunArgs.__doc__.split()),
-    )
-    from tdpo_jax.rundir.signals import EXIT_STATUS
-    from tdpo_jax.train import NonFiniteError, TrainingInterrupted
+    cls = train_args_class(env_defaults, env_name)
+    args = parse_args(cls, argv, "python -m tdpo_jax.train", " ".join(RunArgs.__doc__.split()))
+    given = given_flags(cls, argv)
+    import jax
+
+    from tdpo_jax.train import NonFiniteError
 
     try:
-        run_or_exit(lambda: _run(args))
+        run_or_exit(lambda: _run(args, given))
     except NonFiniteError as error:
-        exit_with_error(str(error), status=3)
-    except TrainingInterrupted as stop:
-        # The device may still be running the chunk that was cut short; a normal exit would wait
-        # for it. Everything is saved and closed by now, so leave at once.
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(EXIT_STATUS.get(stop.reason, 130))
+        exit_with_error(str(error), status=NON_FINITE)
+    except (jax.errors.JaxRuntimeError, MemoryError) as error:  # settings the device can't hold
+        first = (str(error).strip().splitlines() or [type(error).__name__])[0][:300]
+        exit_with_error(
+            f"the device failed: {first} (if it ran out of memory: lower num_pairs, horizon or "
+            "line_search_states)"
+        )
 
 
-# RunArgs flag → RunOptions field: the run options a flag sets (unset flags: the run's own on
-# --resume, else RunOptions' defaults).
-_OPTION_FLAGS = {
-    "chunk": "chunk_size",
-    "chunk_seconds": "chunk_seconds",
-    "log": "log",
-    "checkpoint_every_s": "checkpoint_every_s",
-    "checkpoint_every": "checkpoint_every",
-    "keep_checkpoints": "keep_checkpoints",
-    "max_rejections": "max_consecutive_rejections",
-}
+@functools.cache
+def _option_defaults() -> dict[str, Any]:
+    """Run flag → the default of its RunOptions field."""
+    from tdpo_jax.train.options import DEFAULTS, run_flags
+
+    return {flag: getattr(DEFAULTS, name) for flag, name, *_ in run_flags()}
 
 
-def _run(args: Any) -> None:
-    from tdpo_jax.train.run import RunOptions
+def _run(args: Any, given: set[str]) -> None:
+    from tdpo_jax.train.options import RunOptions, run_flags
     from tdpo_jax.train.sinks import parse_log_targets
 
-    given = {
-        field: getattr(args, flag)
-        for flag, field in _OPTION_FLAGS.items()
-        if getattr(args, flag) is not None
-    }
-    if "log" in given:
-        given["log"] = parse_log_targets(given["log"])
-    if not args.checkpoint:
-        given["checkpoint"] = False
-    RunOptions(**given).validate()  # bad options: one line, before anything is read or made
+    options = {name: getattr(args, flag) for flag, name, *_ in run_flags() if flag in given}
+    if "log" in options:
+        options["log"] = parse_log_targets(options["log"])
+    checked = RunOptions(**options)  # bad options: one line, before anything is read or made
     if args.resume is not None:
-        _resume(args, given)
+        _resume(args, options)  # the changes, applied to the run's own options
     else:
-        _new_run(args, RunOptions(**given))
+        _new_run(args, checked)
 
 
 def _tdpo_overrides(args: Any) -> dict[str, Any]:
-    run_fields = {f.name for f in dataclasses.fields(RunArgs)}
+    run_fields = {f.name for f in dataclasses.fields(RunArgs)} | set(_option_defaults())
     return {
         f.name: getattr(args, f.name)
         for f in dataclasses.fields(args)

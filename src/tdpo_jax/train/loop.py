@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -14,7 +15,9 @@ from brax.envs.base import Env
 from tdpo_jax import counter, guard
 from tdpo_jax.config import HParams, TDPOConfig, validate
 from tdpo_jax.iteration import TrainState, init_train_state, steps_per_iteration
-from tdpo_jax.train.program import iterations_for_budget, metrics_to_rows
+from tdpo_jax.rundir.checkpoint import CheckpointError
+from tdpo_jax.train.options import DEFAULTS, RunOptions
+from tdpo_jax.train.program import check_iteration_steps, iterations_for_budget, metrics_to_rows
 from tdpo_jax.train.runner import ChunkRunner, ChunkSizer
 from tdpo_jax.train.sinks import JsonlSink, PrintProgress, ProgressFn, grouped
 
@@ -35,12 +38,11 @@ def fit(
     state: TrainState | None = None,
     *,
     num_timesteps: int | None = None,
+    options: RunOptions | None = None,
     progress_fn: ProgressFn | None = None,
     checkpoints: Any = None,
     should_stop: Callable[[], Any] | None = None,
-    chunk_seconds: float = 20.0,
-    max_consecutive_rejections: int = 10,
-    heartbeat_s: float = 30.0,
+    **run_options: Any,
 ) -> tuple[TrainState, list[dict[str, Any]]]:
     """Trains in jitted chunks; between chunks reports every iteration, saves, checks.
 
@@ -49,32 +51,36 @@ def fit(
       num_iterations: iterations to run in this call; or give `num_timesteps` instead.
       chunk_size: iterations per jitted chunk; None sizes chunks by wall time (one iteration
         first, then about `chunk_seconds` each; `tdpo_jax.train.runner`).
-      metrics_path: append each iteration's flat row to this JSONL file.
+      metrics_path: append each iteration's flat row to this JSONL file (one write per chunk).
       log: text messages (compile times, heartbeats, and the progress line if no progress_fn).
       state: continue from this state (e.g. a restored checkpoint) instead of a fresh one.
       num_timesteps: a budget in env steps for this call, rounded up to whole iterations.
+      options: the host options (`RunOptions`: chunk_seconds, heartbeat_s,
+        max_consecutive_rejections, …); default `RunOptions()`.
       progress_fn: `progress_fn(env_steps, metrics)` per iteration with the grouped metrics of
         `tdpo_jax.train.sinks` (default: one printed line per chunk through `log`).
       checkpoints: a `tdpo_jax.rundir.checkpoint.RunCheckpoints`: saves when due, on a stop
         request and at the end.
       should_stop: polled while the device works; a truthy return (its reason) stops training
         with `TrainingInterrupted` after saving the last completed state.
-      max_consecutive_rejections: stop with NonFiniteError after this many rejected iterations
-        in a row (`tdpo_jax.guard`).
-      heartbeat_s: seconds between "still running" lines during a long chunk or compile.
+      **run_options: RunOptions fields by name (`chunk_seconds=5`, `heartbeat_s=10`,
+        `max_consecutive_rejections=3`, as fit took them before `options`); they override
+        `options`.
     Returns:
       (final TrainState, one flat row per iteration run).
     Raises:
       ValueError: a bad setting, before anything runs. On any exception after that the rows
         stay on disk and the state reached is attached as `exc.train_state`.
     """
+    options = _options(options, chunk_size, run_options)
     validate(config, hparams)
-    total = _budget(env, config, num_iterations, num_timesteps, max_consecutive_rejections)
+    limit = options.max_consecutive_rejections
+    total = _budget(env, config, num_iterations, num_timesteps)
     align = getattr(checkpoints, "every_iterations", None)
-    sizer = ChunkSizer(chunk_size, chunk_seconds, align=align)
+    sizer = ChunkSizer(options.chunk_size, options.chunk_seconds, align=align)
     hparams = HParams(*(jnp.asarray(h, jnp.zeros(()).dtype) for h in hparams))
     state = init_train_state(env, config, key, hparams) if state is None else state
-    runner = ChunkRunner(env, config, should_stop, log, heartbeat_s)
+    runner = ChunkRunner(env, config, should_stop, log, options.heartbeat_s)
     per_iteration = steps_per_iteration(config, env.action_size)
     jsonl = JsonlSink(metrics_path) if metrics_path is not None else None
     report = progress_fn or PrintProgress(log)
@@ -91,26 +97,38 @@ def fit(
             for i, row in enumerate(chunk_rows):
                 row["wall_time_s"] = seconds / size
                 row["elapsed_s"] = elapsed - seconds + (i + 1) * seconds / size
-                metrics_dict = grouped(row, per_iteration, chunk_end=i == size - 1)
-                if jsonl is not None:
-                    jsonl(row["env_steps"], metrics_dict)
-                report(row["env_steps"], metrics_dict)
-            rows.extend(chunk_rows)
+            if jsonl is not None:
+                jsonl.append(chunk_rows)  # the flat rows as they are, before the state moves on
             state, seconds_per_iteration = new_state, seconds / size
-            _check_rejections(chunk_rows, max_consecutive_rejections)
+            rows.extend(chunk_rows)
+            for i, row in enumerate(chunk_rows):
+                report(row["env_steps"], grouped(row, per_iteration, chunk_end=i == size - 1))
+            _check_rejections(chunk_rows, limit)
             if checkpoints is not None and checkpoints.due(int(state.iteration)):
-                checkpoints.save(state, _progress_record(state, rows, jsonl))
+                checkpoints.save(state, _progress_record(state, jsonl))
     except BaseException as exc:
         _save_on_the_way_out(exc, state, rows, jsonl, checkpoints, log)
         raise
     if checkpoints is not None:
-        checkpoints.save(state, _progress_record(state, rows, jsonl), wait=True)
+        checkpoints.save(state, _progress_record(state, jsonl), wait=True)
     return state, rows
 
 
-def _budget(
-    env: Env, config: TDPOConfig, iterations: int | None, timesteps: int | None, limit: int
-) -> int:
+def _options(options: RunOptions | None, chunk_size: int | None, named: dict) -> RunOptions:
+    """`options` (default RunOptions()) with `chunk_size` and fit's named run options applied."""
+    fields = {f.name for f in dataclasses.fields(RunOptions)}
+    unknown = sorted(set(named) - fields)
+    if unknown:
+        raise TypeError(
+            f"fit() got unexpected keyword argument(s) {unknown}; run options are the fields "
+            f"of RunOptions: {', '.join(sorted(fields))}"
+        )
+    changes = {**named, **({"chunk_size": chunk_size} if chunk_size is not None else {})}
+    base = DEFAULTS if options is None else options
+    return base.replace(**changes) if changes else base
+
+
+def _budget(env: Env, config: TDPOConfig, iterations: int | None, timesteps: int | None) -> int:
     """Iterations to run from the two budgets (exactly one given); checks the other counts."""
     if (iterations is None) == (timesteps is None):
         raise ValueError(
@@ -118,8 +136,7 @@ def _budget(
         )
     if iterations is not None and iterations < 1:
         raise ValueError(f"num_iterations={iterations} must be ≥ 1")
-    if limit < 1:
-        raise ValueError(f"max_consecutive_rejections={limit} must be ≥ 1")
+    check_iteration_steps(env, config)
     return iterations if iterations is not None else iterations_for_budget(env, config, timesteps)
 
 
@@ -136,7 +153,7 @@ def _check_rejections(rows: list[dict[str, Any]], limit: int) -> None:
         )
 
 
-def _progress_record(state: TrainState, rows: list, jsonl: JsonlSink | None) -> dict[str, Any]:
+def _progress_record(state: TrainState, jsonl: JsonlSink | None) -> dict[str, Any]:
     """What a checkpoint records besides the state: where the run and its metrics file stand."""
     return {
         "iteration": int(state.iteration),
@@ -146,16 +163,18 @@ def _progress_record(state: TrainState, rows: list, jsonl: JsonlSink | None) -> 
 
 
 def _save_on_the_way_out(exc, state, rows, jsonl, checkpoints, log) -> None:
-    """On any exception: keep the rows, checkpoint the last completed state on a stop request,
+    """On any exception: keep the rows written, checkpoint the last completed state on a stop
+    request or a failed metrics write (not after a failed checkpoint: that would fail again),
     and attach that state to the exception."""
     exc.train_state = state
     exc.rows = rows
+    wanted = isinstance(exc, KeyboardInterrupt) or (
+        isinstance(exc, OSError) and not isinstance(exc, CheckpointError)
+    )
+    if checkpoints is None or not wanted or not rows:
+        return
     try:
-        if jsonl is not None:
-            jsonl.pending = []  # rows of a chunk whose state was not reached stay unwritten
-            jsonl.close()
-        if checkpoints is not None and isinstance(exc, KeyboardInterrupt) and rows:
-            checkpoints.save(state, _progress_record(state, rows, jsonl), wait=True)
-            log(f"saved a checkpoint at iteration {int(state.iteration)}")
+        checkpoints.save(state, _progress_record(state, jsonl), wait=True)
+        log(f"saved a checkpoint at iteration {int(state.iteration)}")
     except Exception as error:  # the original exception is what the caller must see
-        log(f"could not save on the way out: {error}")
+        log(f"could not save a checkpoint on the way out: {error}")

@@ -60,9 +60,10 @@ def make_train(
         `progress_fn(env_steps, metrics)` (the grouped metrics of `tdpo_jax.train.sinks`) after
         every `progress_every` iterations while the program runs; under `vmap` it is called
         once per lane. The callback does not change the numbers, only when the host hears them.
-        `train`'s optional third argument `report_progress` (a bool, vmapped with the lanes)
-        silences the lanes that pass False: the padding copies of a sharded sweep
-        (`sharding.run_lanes`).
+        `train`'s optional third argument `report_progress`, vmapped with the lanes, is a
+        bool (False silences the lane: the padding copies of a sharded sweep,
+        `sharding.run_lanes`) or an integer lane id (< 0 silences the lane; ≥ 0 reports it as
+        `metrics["train/lane"]`, so that the host can tell the lanes' reports apart).
       progress_every: iterations between progress calls.
     """
     validate_config(config)
@@ -96,11 +97,15 @@ def _reporting_chunk(
     per_iteration = steps_per_iteration(config, env.action_size)
 
     def report(metrics: IterationMetrics, lane_reports: np.ndarray) -> None:
-        if not lane_reports:
+        lane = np.asarray(lane_reports)
+        if (not lane) if lane.dtype == np.bool_ else lane < 0:
             return
         (row,) = metrics_to_rows(jax.tree.map(lambda x: np.asarray(x)[None], metrics), 0)
         row["iteration"] = int(metrics_iteration(metrics, per_iteration))
-        progress_fn(row["env_steps"], grouped(row, per_iteration))
+        reported = grouped(row, per_iteration)
+        if lane.dtype != np.bool_:
+            reported["train/lane"] = float(lane)
+        progress_fn(row["env_steps"], reported)
 
     def body(state: TrainState, index: jax.Array, hparams: HParams, lane_reports: Any):
         state, metrics = iteration(state, hparams)
@@ -109,7 +114,7 @@ def _reporting_chunk(
             lambda m, r: jax.debug.callback(report, m, r),
             lambda m, r: None,
             metrics,
-            jnp.asarray(lane_reports, bool),
+            _lane_flag(lane_reports),
         )
         return state, metrics
 
@@ -118,6 +123,14 @@ def _reporting_chunk(
         return jax.lax.scan(lambda s, i: body(s, i, hparams, lane_reports), state, indices)
 
     return chunk
+
+
+def _lane_flag(lane_reports: Any) -> jax.Array:
+    """A bool stays a bool; an integer lane id stays an int32 (see `make_train`)."""
+    value = jnp.asarray(lane_reports)
+    return (
+        value.astype(jnp.int32) if jnp.issubdtype(value.dtype, jnp.integer) else value.astype(bool)
+    )
 
 
 def metrics_iteration(metrics: IterationMetrics, per_iteration: int) -> int:
@@ -141,6 +154,22 @@ def metrics_to_rows(metrics: IterationMetrics, first_iteration: int) -> list[dic
         row["env_steps"], row["counted_steps"] = int(env_steps[i]), int(counted[i])
         rows.append(row)
     return rows
+
+
+def check_iteration_steps(env: Env, config: TDPOConfig) -> None:
+    """Refuses settings whose one iteration simulates more env steps than the 64-bit step
+    counter adds at once (2**32 − 1, `tdpo_jax.counter`): it would fail after the first one.
+
+    Raises:
+      ValueError: naming the steps per iteration and the settings that set it.
+    """
+    per_iteration = steps_per_iteration(config, env.action_size)
+    if per_iteration >= 2**32:
+        raise ValueError(
+            f"num_pairs={config.num_pairs}, horizon={config.horizon} and line_search_states="
+            f"{config.line_search_states} make one iteration simulate {per_iteration:.3g} env "
+            "steps; valid: fewer than 2**32 per iteration (lower num_pairs or horizon)"
+        )
 
 
 def iterations_for_budget(env: Env, config: TDPOConfig, num_timesteps: int) -> int:

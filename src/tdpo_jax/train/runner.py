@@ -23,17 +23,15 @@ from brax.envs.base import Env
 
 from tdpo_jax.config import HParams, TDPOConfig
 from tdpo_jax.iteration import IterationMetrics, TrainState
+from tdpo_jax.rundir.signals import StopRequested
+from tdpo_jax.train.options import DEFAULTS
 from tdpo_jax.train.program import make_chunk
 
 POLL_S = 0.05  # how often a wait looks at the stop flag and the device
 
 
-class TrainingInterrupted(KeyboardInterrupt):
+class TrainingInterrupted(StopRequested):
     """A stop request (a signal) ended training; `train_state` is the last completed state."""
-
-    def __init__(self, reason: str = "interrupted") -> None:
-        super().__init__(reason)
-        self.reason = reason
 
 
 class ChunkRunner:
@@ -51,7 +49,7 @@ class ChunkRunner:
         config: TDPOConfig,
         should_stop: Callable[[], Any] | None = None,
         log: Callable[[str], None] = print,
-        heartbeat_s: float = 30.0,
+        heartbeat_s: float = DEFAULTS.heartbeat_s,
     ) -> None:
         self.env, self.config = env, config
         self.should_stop = should_stop or (lambda: None)
@@ -63,6 +61,9 @@ class ChunkRunner:
     ) -> tuple[TrainState, IterationMetrics, float]:
         """(state after `size` iterations, their metrics, seconds they ran, compile excluded)."""
         fn = self._compiled(size, state, hparams)
+        reason = self.should_stop()
+        if reason:  # asked between chunks: the chunk is not started (a fast one would never wait)
+            raise TrainingInterrupted(str(reason))
         start = time.perf_counter()
         new_state, metrics = fn(state, hparams)  # returns at once; the device works on
         first = int(state.iteration) + 1
@@ -139,6 +140,8 @@ def _signature(tree: Any) -> tuple:
 class ChunkSizer:
     """The size of the next chunk (see the module docstring).
 
+    Its values come checked from `RunOptions` (chunk_size, chunk_seconds).
+
     Args:
       fixed: every chunk this size, the last one what remains (None: sized by wall time).
       target_s: wall seconds a chunk should take when sized by wall time.
@@ -149,14 +152,10 @@ class ChunkSizer:
     def __init__(
         self,
         fixed: int | None = None,
-        target_s: float = 20.0,
+        target_s: float = DEFAULTS.chunk_seconds,
         max_size: int = 1024,
         align: int | None = None,
     ) -> None:
-        if fixed is not None and fixed < 1:
-            raise ValueError(f"chunk_size={fixed} must be ≥ 1 (or None: sized by wall time)")
-        if not target_s > 0:
-            raise ValueError(f"chunk_seconds={target_s} must be > 0")
         self.fixed, self.target_s, self.max_size, self.align = fixed, target_s, max_size, align
         self.target: int | None = None
 
