@@ -117,6 +117,27 @@ def for_env(env: Any, **overrides: Any) -> tuple[TDPOConfig, HParams]:
     return config, hparams
 
 
+def check_horizon(
+    env: Any, horizon: int, env_name: str | None = None, flag: str = "horizon"
+) -> None:
+    """Refuses a rollout longer than the env's episode (its `tdpo_defaults` horizon, which our
+    envs set to their episode length): past its last step an env keeps stepping, so such a
+    horizon trains or scores steps that the env does not mean (a pendulum with
+    `episode_length=1` trained for 20 steps, a 200-step env scored for 100,000). An env without
+    `tdpo_defaults` (a Brax task) has no episode length to check against.
+
+    Raises:
+      ValueError: naming both lengths and what is valid.
+    """
+    episode = getattr(env, "tdpo_defaults", {}).get("horizon")
+    if episode is not None and horizon > episode:
+        name = env_name or type(env).__name__
+        raise ValueError(
+            f"invalid {flag}={horizon}: {name}'s episodes are {episode} steps long (its env "
+            f"options set them); valid: {flag} ≤ {episode}, or a longer episode"
+        )
+
+
 def validate(config: TDPOConfig, hparams: HParams) -> None:
     """Raises ValueError naming the first bad setting (type or range) and what is valid.
 
@@ -208,13 +229,16 @@ def parse_env_options(options: Iterable[str], flag: str = "--env-option") -> dic
     strings.
 
     Raises:
-      ValueError: an option is not KEY=VALUE (the message names `flag` and the option).
+      ValueError: an option is not KEY=VALUE, or sets a key twice (the message names `flag` and
+        the option).
     """
     parsed = {}
     for option in options:
         key, sep, value = option.partition("=")
         if not sep or not key:
             raise ValueError(f"{flag} {option!r} is not KEY=VALUE")
+        if key in parsed:
+            raise ValueError(f"{flag} sets {key!r} more than once; give it once")
         try:
             parsed[key] = ast.literal_eval(value)
         except (ValueError, SyntaxError):

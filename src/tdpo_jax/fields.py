@@ -93,6 +93,26 @@ def _convert_tuple(value: Any, args: tuple) -> Any:
     return _BAD if any(i is _BAD for i in items) else tuple(items)
 
 
+SEED_LIMIT = 2**32
+"""Seeds are 0 … 2**32 − 1: `jax.random.PRNGKey` takes a seed modulo 2**32 in float32, so a
+larger one would silently repeat a smaller one (2**32 gives seed 0's numbers), and a negative one
+a large one."""
+
+
+def check_seed(value: Any, name: str = "seed") -> int:
+    """`value` as a seed, checked.
+
+    Raises:
+      ValueError: `invalid <name>=<value>; valid: an integer 0 ≤ <name> < 2**32`.
+    """
+    ok = isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
+    if not ok or not 0 <= value < SEED_LIMIT:
+        raise ValueError(
+            f"invalid {name}={value!r}; valid: an integer 0 ≤ {name} < 2**32 (= {SEED_LIMIT})"
+        )
+    return int(value)
+
+
 def check_dataclass(config: Any) -> Any:
     """`config` with every field checked against its annotation and converted.
 

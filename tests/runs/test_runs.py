@@ -6,18 +6,14 @@ child processes only), so each process compiles its chunk once for the whole mod
 """
 
 import json
-import os
 import signal
-import subprocess
-import sys
-import threading
 import time
-from pathlib import Path
 
 import chex
 import jax
 import numpy as np
 import pytest
+from support.cli import Child, compile_cache_env, wait_for
 from support.toy_envs import SmoothOscillator
 
 from tdpo_jax.config import for_env
@@ -26,63 +22,23 @@ from tdpo_jax.policy import load_policy
 from tdpo_jax.rundir.directory import read_rows, truncate_metrics
 from tdpo_jax.train import ChunkSizer, fit
 
-TINY = ["--env", "pendulum", "--horizon", "30", "--num-pairs", "8", "--line-search-states", "4",
-        "--log", "none"]  # fmt: skip
+TINY = ["--env", "pendulum", "--num-pairs", "8", "--line-search-states", "4", "--log", "none"]
+HORIZON = ["--horizon", "30"]
 TIMING_KEYS = ("wall_time_s", "elapsed_s")
 
 
 @pytest.fixture(scope="module")
 def child_env(tmp_path_factory):
-    cache = tmp_path_factory.mktemp("jax_cache")
-    return {
-        **os.environ,
-        "JAX_COMPILATION_CACHE_DIR": str(cache),
-        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
-        "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0",
-    }
-
-
-class Child:
-    """`python -m tdpo_jax.train ARGS` in a subprocess; its output lines collected as they come."""
-
-    def __init__(self, args, cwd, env):
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "tdpo_jax.train", *args],
-            cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        )  # fmt: skip
-        self.lines = []
-        self.reader = threading.Thread(target=self._read, daemon=True)
-        self.reader.start()
-
-    def _read(self):
-        for line in self.proc.stdout:
-            self.lines.append(line)
-
-    def said(self, text):
-        return any(text in line for line in self.lines)
-
-    def finish(self, timeout=300):
-        self.proc.wait(timeout=timeout)
-        self.reader.join(timeout=10)
-        return self.proc.returncode, "".join(self.lines)
-
-
-def wait_for(condition, timeout=240, poll=0.002):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if condition():
-            return True
-        time.sleep(poll)
-    return False
+    return compile_cache_env(tmp_path_factory.mktemp("jax_cache"))
 
 
 def row_count(run_dir):
-    path = Path(run_dir) / "metrics.jsonl"
+    path = run_dir / "metrics.jsonl"
     return len(path.read_text().splitlines()) if path.exists() else 0
 
 
 def writing_checkpoint(run_dir):
-    return any("tmp" in p.name for p in (Path(run_dir) / "checkpoint").glob("*"))
+    return any("tmp" in p.name for p in (run_dir / "checkpoint").glob("*"))
 
 
 def untimed(rows):
@@ -90,7 +46,7 @@ def untimed(rows):
 
 
 def test_kill9_sigterm_and_resume_end_bit_identical(tmp_path, child_env):
-    args = [*TINY, "--iterations", "24", "--checkpoint-every", "1"]
+    args = [*TINY, *HORIZON, "--iterations", "24", "--checkpoint-every", "1"]
     assert Child([*args, "--run-dir", "ref"], tmp_path, child_env).finish()[0] == 0
 
     run = tmp_path / "run"
@@ -142,7 +98,7 @@ def test_ctrl_c_during_a_long_chunk_is_honoured_within_seconds(tmp_path, child_e
 
 
 def test_resume_continues_to_a_larger_budget_in_env_steps(tmp_path, child_env):
-    first = [*TINY, "--iterations", "2", "--run-dir", "run"]
+    first = [*TINY, *HORIZON, "--iterations", "2", "--run-dir", "run"]
     code, out = Child(first, tmp_path, child_env).finish()
     assert code == 0, out
     per_iteration = (2 * 8 + 9 * 4) * 30
@@ -263,3 +219,66 @@ def test_a_damaged_checkpoint_falls_back_to_the_one_before(tmp_path):
     with pytest.raises(ValueError, match=r"none of the checkpoints \[1, 2\]"):
         latest_checkpoint(checkpoints, env, config, hparams, 0, logs.append)
     checkpoints.close()
+
+
+def test_resume_leftovers_are_cleared_and_said(tmp_path, capsys, monkeypatch):
+    """A damaged latest checkpoint is removed and written again, a lost metrics.jsonl is said
+    (and the summary does not take a later iteration for the first), a stale
+    policy_interrupted.npz goes once the run completes, and a --no-checkpoint run that is
+    stopped does not suggest --resume."""
+    import os
+    import threading
+
+    from tdpo_jax import envs
+    from tdpo_jax.rundir.checkpoint import RunCheckpoints
+    from tdpo_jax.train.options import RunOptions
+    from tdpo_jax.train.run import resume_training, run_training
+    from tdpo_jax.train.sinks import registry
+
+    env = envs.make("pendulum")
+    config, hparams = for_env(env, horizon=20, num_pairs=4, line_search_states=2)
+    run = tmp_path / "run"
+    options = RunOptions(log=(), checkpoint_every=1, chunk_size=1)
+    run_training(env, config, hparams, seed=0, env_name="pendulum", num_iterations=3,
+                 run_dir=run, options=options)  # fmt: skip
+    for path in (run / "checkpoint" / "3").rglob("*"):
+        if path.is_file() and path.parent.name == "d":
+            path.write_bytes(b"")  # checkpoint 3 damaged
+    (run / "policy_interrupted.npz").write_bytes(b"stale")
+    capsys.readouterr()
+    resume_training(run)
+    out = capsys.readouterr().out
+    assert "skipping checkpoint 3" in out and "removed the unreadable checkpoint(s) [3]" in out
+    checkpoints = RunCheckpoints(run / "checkpoint")
+    assert checkpoints.steps() == [1, 2, 3]  # 3 saved again, readable
+    checkpoints.close()
+    assert not (run / "policy_interrupted.npz").exists()
+
+    (run / "metrics.jsonl").unlink()
+    _, summary = resume_training(run, num_iterations=5)
+    assert "metrics.jsonl is missing for the 3 iterations done" in capsys.readouterr().err
+    assert summary["initial_normalized_payoff"] is None
+    assert summary["first_logged_iteration"] == 4 and summary["logged_iterations"] == 2
+
+    # A sink that asks to stop (SIGINT to this process) after the second iteration.
+    def open_interrupt(context):
+        class Interrupt:
+            def __call__(self, env_steps, metrics):
+                if metrics["train/iteration"] == 2:
+                    os.kill(os.getpid(), signal.SIGINT)
+
+            def close(self):
+                pass
+
+        return Interrupt()
+
+    interrupt = registry.Registration("interrupt", "test", open_interrupt, None)
+    monkeypatch.setitem(registry._REGISTRY, "interrupt", interrupt)
+    assert threading.current_thread() is threading.main_thread()
+    no_checkpoints = RunOptions(log=("interrupt",), checkpoint=False, chunk_size=1)
+    with pytest.raises(KeyboardInterrupt):
+        run_training(env, config, hparams, seed=0, env_name="pendulum", num_iterations=200,
+                     run_dir=tmp_path / "other", options=no_checkpoints)  # fmt: skip
+    out = capsys.readouterr().out
+    assert "cannot be resumed" in out and "--resume" not in out.replace("--resume would", "")
+    assert (tmp_path / "other" / "policy_interrupted.npz").exists()

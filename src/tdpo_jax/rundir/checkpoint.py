@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
+import re
+import shutil
 import sys
 import time
 from collections.abc import Iterator
@@ -57,13 +60,21 @@ def _abstract(like: TrainState) -> Any:
     return jax.tree.map(ocp.utils.to_shape_dtype_struct, like)
 
 
+class CheckpointError(OSError):
+    """A checkpoint could not be written (a full disk, a read-only directory); the checkpoints
+    written before it are intact and its temporary directory is removed."""
+
+
 class RunCheckpoints:
     """A run's checkpoints under `directory` (orbax `CheckpointManager`, steps = iterations).
+
+    A run makes this from its `RunOptions` (keep_checkpoints, checkpoint_every_s,
+    checkpoint_every, whose defaults live there); made with the defaults below it only reads.
 
     Args:
       directory: where the step directories go (<run_dir>/checkpoint).
       record: JSON-ready dict saved with every checkpoint (the run's config.json content).
-      keep: how many of the latest checkpoints to keep.
+      keep: how many of the latest checkpoints to keep (None: all).
       every_s: save when this many wall seconds passed since the last save (None: never by time).
       every_iterations: save every this many iterations (None: never by count).
     """
@@ -72,18 +83,12 @@ class RunCheckpoints:
         self,
         directory: str | Path,
         record: dict[str, Any] | None = None,
-        keep: int = 3,
-        every_s: float | None = 600.0,
+        keep: int | None = None,
+        every_s: float | None = None,
         every_iterations: int | None = None,
     ) -> None:
         import orbax.checkpoint as ocp
 
-        if keep < 1:
-            raise ValueError(f"keep={keep} checkpoints must be ≥ 1")
-        if every_s is not None and not every_s > 0:
-            raise ValueError(f"checkpoint every_s={every_s} must be > 0 (or None)")
-        if every_iterations is not None and every_iterations < 1:
-            raise ValueError(f"checkpoint every_iterations={every_iterations} must be ≥ 1")
         _quiet_orbax()
         self.directory = Path(directory).absolute()
         self.record = dict(record or {})
@@ -112,7 +117,7 @@ class RunCheckpoints:
         if step in self.manager.all_steps():
             return  # already saved (the final state right after a periodic save)
         record = {**self.record, **progress}
-        with _as_os_error(f"saving checkpoint {step} to {self.directory}"):
+        with self._failure(f"saving checkpoint {step} in {self.directory}"):
             self.manager.save(
                 step,
                 args=ocp.args.Composite(
@@ -131,8 +136,27 @@ class RunCheckpoints:
         Raises:
           OSError: a save failed (a full disk, a directory that went away).
         """
-        with _as_os_error(f"writing a checkpoint in {self.directory}"):
+        with self._failure(f"writing a checkpoint in {self.directory}"):
             self.manager.wait_until_finished()
+
+    @contextlib.contextmanager
+    def _failure(self, what: str) -> Iterator[None]:
+        """orbax's many exception types (and long messages) for a failed write become one
+        CheckpointError of one line; the failed step's temporary directory is removed."""
+        try:
+            yield
+        except Exception as error:
+            self._remove_temporary()
+            raise CheckpointError(f"{what} failed: {_first_line(error)}") from error
+
+    def _remove_temporary(self) -> None:
+        for path in self.directory.glob("*.orbax-checkpoint-tmp*"):
+            shutil.rmtree(path, ignore_errors=True)
+
+    def delete(self, step: int) -> None:
+        """Removes checkpoint `step` (one that cannot be read: the step is saved again when the
+        resumed run reaches it)."""
+        self.manager.delete(step)
 
     def steps(self) -> list[int]:
         """Iterations of the complete checkpoints on disk, oldest first."""
@@ -156,9 +180,8 @@ class RunCheckpoints:
             )
         except Exception as error:  # orbax/tensorstore raise many types for a damaged file
             _silence_closed_loop_callbacks()
-            first_line = (str(error).strip().splitlines() or [type(error).__name__])[0]
             raise ValueError(
-                f"checkpoint {self.directory / str(step)} cannot be read: {first_line[:200]}"
+                f"checkpoint {self.directory / str(step)} cannot be read: {_first_line(error)}"
             ) from error
         state = jax.tree.unflatten(jax.tree.structure(like), jax.tree.leaves(restored.state))
         return state, dict(restored.record)
@@ -171,17 +194,16 @@ class RunCheckpoints:
             self.manager.close()
 
 
-@contextlib.contextmanager
-def _as_os_error(what: str) -> Iterator[None]:
-    """orbax and tensorstore raise many exception types (and long messages) for an I/O failure;
-    they become one OSError whose message is one line."""
-    try:
-        yield
-    except OSError:
-        raise
-    except Exception as error:
-        first_line = (str(error).strip().splitlines() or [type(error).__name__])[0]
-        raise OSError(f"{what} failed: {first_line[:200]}") from error
+def _first_line(error: BaseException) -> str:
+    """The cause of an orbax/tensorstore error in a few words: the OS error it names (e.g. "No
+    space left on device"), else its first line, at most 200 characters."""
+    if isinstance(error, OSError) and error.strerror:
+        return error.strerror
+    text = str(error)
+    code = re.search(r"os_error_code='?(\d+)", text)
+    if code:
+        return os.strerror(int(code.group(1)))
+    return (text.strip().splitlines() or [type(error).__name__])[0][:200]
 
 
 def _silence_closed_loop_callbacks() -> None:
@@ -204,7 +226,8 @@ def _silence_closed_loop_callbacks() -> None:
 
 
 def _quiet_orbax() -> None:
-    """orbax and tensorstore log every save at INFO/WARNING through absl; a run prints its own
-    one line per checkpoint instead."""
+    """orbax and tensorstore log every save at INFO/WARNING through absl, and a failed
+    background write as an ERROR with its traceback (one per thread involved: 190 lines for one
+    full disk); a run prints its own one line per checkpoint, and per failure, instead."""
     for name in ("absl", "orbax", "jax._src.distributed"):
-        logging.getLogger(name).setLevel(logging.ERROR)
+        logging.getLogger(name).setLevel(logging.CRITICAL)

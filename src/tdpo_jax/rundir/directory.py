@@ -14,7 +14,9 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from tdpo_jax.fields import check_seed, check_value
 from tdpo_jax.files import write_atomic
+from tdpo_jax.rundir.lock import LOCK_FILE
 
 # What a run writes (tdpo_jax.train.run); `overwrite` removes only these.
 RUN_FILES = (
@@ -44,18 +46,23 @@ def default_run_dir(env_name: str, seed: int, root: str | Path = "runs") -> Path
     raise FileExistsError(f"could not create a new run directory under {root}")
 
 
-def prepare_new_run_dir(run_dir: str | Path, overwrite: bool = False) -> Path:
-    """Creates `run_dir` for a new run, or empties it of a previous run's files if `overwrite`.
+def check_new_run_dir(run_dir: str | Path, overwrite: bool = False) -> list[str]:
+    """The entries of `run_dir` that a new run there would remove (none, or with `overwrite` a
+    previous run's files); changes nothing.
 
     Raises:
       FileExistsError: it exists and is not empty (without overwrite), or holds other files.
-      NotADirectoryError: it is a file.
-      PermissionError: it cannot be written.
+      NotADirectoryError: it (or a parent) is a file.
     """
     run_dir = Path(run_dir)
-    if run_dir.exists() and not run_dir.is_dir():
-        raise NotADirectoryError(f"run directory {str(run_dir)!r} is a file, not a directory")
-    entries = sorted(p.name for p in run_dir.iterdir()) if run_dir.is_dir() else []
+    in_the_way = [p for p in (run_dir, *run_dir.parents) if p.exists() and not p.is_dir()]
+    if in_the_way:
+        where = "" if in_the_way[0] == run_dir else f" ({str(in_the_way[0])!r})"
+        raise NotADirectoryError(
+            f"run directory {str(run_dir)!r}{where} is a file, not a directory"
+        )
+    names = [p.name for p in run_dir.iterdir()] if run_dir.is_dir() else []
+    entries = sorted(name for name in names if name != LOCK_FILE)
     if entries and not overwrite:
         raise FileExistsError(
             f"run directory {str(run_dir)!r} is not empty ({', '.join(entries[:5])}"
@@ -68,6 +75,20 @@ def prepare_new_run_dir(run_dir: str | Path, overwrite: bool = False) -> Path:
             f"--overwrite replaces only a run's own files, but {str(run_dir)!r} also holds "
             f"{foreign[:5]}: choose another --run-dir"
         )
+    return entries
+
+
+def prepare_new_run_dir(run_dir: str | Path, overwrite: bool = False) -> Path:
+    """Creates `run_dir` for a new run, or empties it of a previous run's files if `overwrite`
+    (`check_new_run_dir`; its lock file stays: `tdpo_jax.rundir.lock`).
+
+    Raises:
+      FileExistsError: it exists and is not empty (without overwrite), or holds other files.
+      NotADirectoryError: it is a file.
+      PermissionError: it cannot be written.
+    """
+    run_dir = Path(run_dir)
+    entries = check_new_run_dir(run_dir, overwrite)
     for name in entries:
         path = run_dir / name
         shutil.rmtree(path) if path.is_dir() else path.unlink()
@@ -100,6 +121,17 @@ def check_output_file(path: str | Path, flag: str) -> Path:
     _make_directory(path.parent, flag, path)
     check_writable_dir(path.parent)
     return path
+
+
+def make_run_dir(run_dir: str | Path) -> Path:
+    """`mkdir -p run_dir`, an error naming --run-dir and the path.
+
+    Raises:
+      NotADirectoryError / PermissionError.
+    """
+    run_dir = Path(run_dir)
+    _make_directory(run_dir, "--run-dir", run_dir)
+    return run_dir
 
 
 def check_output_dir(directory: str | Path, flag: str) -> Path:
@@ -170,6 +202,15 @@ def read_settings_file(path: str | Path) -> dict[str, Any]:
     for key in ("config", "hparams", "env_options"):
         if not isinstance(record.get(key, {}), dict):
             raise ValueError(f"--config: {path}: {key!r} must be an object of settings")
+    try:  # the values inside config / hparams / env_options are checked where they are used
+        if "env" in record:
+            check_value("env", record["env"], str)
+        if "x64" in record:
+            check_value("x64", record["x64"], bool)
+        if "seed" in record:
+            check_seed(record["seed"])
+    except ValueError as error:
+        raise ValueError(f"--config: {path}: {error}") from None
     return {k: record[k] for k in SETTINGS_KEYS if k in record}
 
 
