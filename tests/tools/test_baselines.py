@@ -226,3 +226,47 @@ def test_compare_trains_tdpo_on_a_brax_task_at_its_scored_horizon_and_discount(t
     assert (run.settings["horizon"], run.settings["discount"]) == pytest.approx((20, 0.95))
     (run,) = run_method("tdpo", env, args, spec, {**small, "horizon": 10})
     assert run.settings["horizon"] == 10  # an explicit tdpo.horizon still wins
+
+
+def test_a_nan_policy_in_the_baseline_scorer_is_recorded_as_null_and_exits_3(
+    tmp_path, monkeypatch, capsys
+):
+    # The scorer itself returns what the rollout gives (NaN for a NaN policy); the comparison
+    # records it as null in standard JSON, keeps the finite runs, plots, and exits 3.
+    from tdpo_jax import compare
+    from tdpo_jax.cli import compare as compare_cli
+
+    env = envs.make("pendulum")
+    spec = ScoringSpec(horizon=20, discount=0.99, episodes=4, seed=0)
+    good = init_policy(jax.random.PRNGKey(0), 3, 1)
+    bad = jax.tree.map(lambda x: jnp.full_like(x, jnp.nan), good)
+    nan_score = score_once(env, spec, bad, None)
+    assert np.isnan(nan_score)
+
+    def fake_runs(method, env, args, spec, options):
+        def run(seed, params, payoff):
+            return MethodRun(
+                method=method, seed=seed, env_steps=100, final_payoff=payoff,
+                curve_env_steps=[0, 100], curve_payoff=[-5.0, payoff], curve_wall_s=[0.0, 1.0],
+                wall_time_s=1.0, params=params, transform=None, settings={},
+            )  # fmt: skip
+
+        return [run(0, good, score_once(env, spec, good, None)), run(1, bad, nan_score)]
+
+    monkeypatch.setattr(compare, "run_method", fake_runs)
+    out = tmp_path / "compare"
+    args = ["--env", "pendulum", "--methods", "tdpo", "--seeds", "2", "--out", str(out)]
+    with pytest.raises(SystemExit) as stop:
+        compare_cli.main(args)
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert stop.value.code == 3 and len(lines) == 1
+    assert "the simulation diverged while scoring tdpo seed 1" in lines[0]
+
+    def strict(text):
+        return json.loads(text, parse_constant=lambda name: pytest.fail(f"{name} in JSON"))
+
+    finite, diverged = (strict((out / f"tdpo_seed{k}.json").read_text()) for k in (0, 1))
+    assert np.isfinite(finite["final_payoff"]) and finite["policy"].endswith(".npz")
+    assert diverged["final_payoff"] is None and diverged["curve_payoff"] == [-5.0, None]
+    assert diverged["policy"] is None and not (out / "tdpo_seed1.npz").exists()
+    assert (out / "comparison.png").exists()

@@ -16,6 +16,7 @@ import jax
 import numpy as np
 
 from tdpo_jax.baselines.saved_policy import PolicyTransform, save_transformed_policy
+from tdpo_jax.files import write_atomic
 from tdpo_jax.policy import Params, init_policy, save_policy
 
 Log = Callable[[str], None]
@@ -51,19 +52,29 @@ class MethodRun:
         return record
 
     def save(self, directory: Path, extra: dict[str, Any]) -> Path:
-        """Writes `<method>_seed<k>.json` and its policy `.npz`; returns the JSON path."""
+        """Writes `<method>_seed<k>.json` and its policy `.npz` (each whole or not at all);
+        returns the JSON path. Non-finite scores are written as null (standard JSON), and a
+        non-finite policy is not written ("policy": null)."""
         directory.mkdir(parents=True, exist_ok=True)
         stem = directory / f"{self.method}_seed{self.seed}"
-        policy_path = stem.with_suffix(".npz")
+        policy_path: Path | None = stem.with_suffix(".npz")
         params = jax.tree.map(np.asarray, self.params)
-        if self.transform is None:
+        if not all(np.all(np.isfinite(leaf)) for leaf in jax.tree.leaves(params)):
+            policy_path = None
+        elif self.transform is None:
             save_policy(policy_path, params)
         else:
             save_transformed_policy(policy_path, params, self.transform)
-        record = {**extra, **self.to_json(), "policy": str(policy_path)}
+        record = {**extra, **self.to_json(), "policy": policy_path and str(policy_path)}
+        record = json.loads(json.dumps(record, default=_jsonable), parse_constant=lambda _: None)
         path = stem.with_suffix(".json")
-        path.write_text(json.dumps(record, indent=2, default=_jsonable) + "\n")
+        write_atomic(path, json.dumps(record, indent=2, allow_nan=False) + "\n")
         return path
+
+    def finite(self) -> bool:
+        """Whether every score along the curve is a finite number (a simulation that diverged
+        while scoring gives NaN or inf)."""
+        return all(np.isfinite(p) for p in [self.final_payoff, *self.curve_payoff])
 
 
 def vmapped_runs(

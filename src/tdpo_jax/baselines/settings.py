@@ -9,6 +9,7 @@ where we changed one). `overrides` come last (the compare CLI's `--option METHOD
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 # Table 3 columns: 1x (dt 0.05, 200 steps), 5x (dt 0.01, 1000), 25x (dt 0.002, 5000).
@@ -67,3 +68,109 @@ def method_settings(method: str, env_name: str, overrides: dict[str, Any]) -> di
     table = {} if column is None or method == "tdpo" else _TABLE3[method]
     tuned = _NLR.get(method, {}) if env_name.startswith("pendulum_nlr") else {}
     return {**{key: values[column] for key, values in table.items()}, **tuned, **overrides}
+
+
+# What the adapters pass themselves (the budget, the env, the seed, our callbacks): not settings.
+_SET_BY_ADAPTER = {
+    "ppo": {"environment", "num_timesteps", "episode_length", "num_evals", "run_evals", "seed",
+            "policy_params_fn", "network_factory", "progress_fn", "eval_env"},
+    "trpo": {"self", "policy", "env", "seed", "device", "verbose", "_init_setup_model"},
+    "rejax": {"env", "env_params", "eval_callback", "eval_freq", "total_timesteps",
+              "skip_initial_evaluation", "actor", "critic"},
+}  # fmt: skip
+
+
+def method_option_names(method: str) -> set[str]:
+    """The settings `--option METHOD.KEY=VALUE` may name: the library's own (read from its
+    signature or config fields) and the adapter's DEFAULTS; TDPO's are checked by `for_env`.
+
+    Raises:
+      ImportError: the method's library is not installed (the [baselines] extra).
+    """
+    import dataclasses
+    import inspect
+
+    if method == "ppo":
+        from brax.training.agents.ppo import train as ppo
+
+        from tdpo_jax.baselines.brax_ppo import DEFAULTS
+
+        names = set(inspect.signature(ppo.train).parameters) - _SET_BY_ADAPTER["ppo"]
+        return names | set(DEFAULTS)
+    if method == "trpo":
+        from sb3_contrib import TRPO
+
+        from tdpo_jax.baselines.sb3_trpo import DEFAULTS
+
+        names = set(inspect.signature(TRPO.__init__).parameters) - _SET_BY_ADAPTER["trpo"]
+        return names | set(DEFAULTS)
+    if method in ("td3", "rejax_ppo"):
+        from rejax import PPO, TD3
+
+        from tdpo_jax.baselines.rejax_agents import PPO_DEFAULTS, TD3_DEFAULTS
+
+        cls, defaults = (TD3, TD3_DEFAULTS) if method == "td3" else (PPO, PPO_DEFAULTS)
+        names = {f.name for f in dataclasses.fields(cls)} - _SET_BY_ADAPTER["rejax"]
+        kwargs = {"actor_kwargs", "critic_kwargs"} if method == "td3" else {"agent_kwargs"}
+        return names | kwargs | set(defaults)
+    raise ValueError(f"unknown method {method!r}; valid: {', '.join(METHODS)}")
+
+
+# Setting name → (check of its value, what is valid), for the names the libraries share; a
+# library checks the rest itself, when it trains.
+def _count(low: int) -> tuple[Any, str]:
+    ok = lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= low  # noqa: E731
+    return ok, f"an integer ≥ {low}"
+
+
+def _real(ok: Any, valid: str) -> tuple[Any, str]:
+    def check(v: Any) -> bool:
+        return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and ok(v)
+
+    return check, valid
+
+
+_POSITIVE = _real(lambda v: v > 0, "a finite number > 0")
+_NON_NEGATIVE = _real(lambda v: v >= 0, "a finite number ≥ 0")
+_DISCOUNT = _real(lambda v: 0 < v <= 1, "a number in (0, 1]")
+_FRACTION = _real(lambda v: 0 <= v <= 1, "a number in [0, 1]")
+OPTION_RANGES: dict[str, tuple[Any, str]] = {
+    **{name: _POSITIVE for name in ("learning_rate", "reward_scaling", "target_kl")},
+    **{name: _DISCOUNT for name in ("gamma", "discounting", "reward_normalization_discount")},
+    **{name: _FRACTION for name in ("gae_lambda", "polyak", "tau")},
+    **{name: _NON_NEGATIVE for name in (
+        "clipping_epsilon", "clip_eps", "entropy_cost", "ent_coef", "vf_coef", "max_grad_norm",
+        "exploration_noise", "target_noise", "target_noise_clip", "cg_damping",
+        "line_search_shrinking_factor",
+    )},
+    **{name: _count(1) for name in (
+        "num_envs", "n_envs", "n_steps", "unroll_length", "batch_size", "num_minibatches",
+        "num_epochs", "num_steps", "buffer_size", "n_critic_updates", "num_updates_per_batch",
+        "cg_max_steps", "line_search_max_iter", "policy_delay", "num_critics",
+        "target_update_freq",
+    )},
+    "fill_buffer": _count(0),
+}  # fmt: skip
+
+
+def check_method_options(method: str, options: dict[str, Any]) -> None:
+    """Refuses, before anything trains, a baseline setting whose name the method does not take
+    or whose value is out of range (`OPTION_RANGES`).
+
+    Raises:
+      ValueError: naming `--option METHOD.KEY=VALUE` and what is valid.
+      ImportError: the method's library is not installed.
+    """
+    if method == "tdpo" or not options:
+        return
+    known = method_option_names(method)
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise ValueError(
+            f"--option {method}.{unknown[0]}: {method} has no setting {unknown[0]!r}; valid: "
+            f"{', '.join(sorted(known))}"
+        )
+    for name, value in options.items():
+        ok, valid = OPTION_RANGES.get(name, (None, ""))
+        if ok is not None and not ok(value):
+            raise ValueError(f"invalid --option {method}.{name}={value!r}; valid: {valid}")

@@ -13,7 +13,8 @@ if TYPE_CHECKING:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of `python -m tdpo_jax.compare`; exits 2 with one line on bad input (a
-    missing [baselines] extra too)."""
+    missing [baselines] extra too), 3 when a policy's score was not finite, 130 / 143 after
+    SIGINT / SIGTERM (the runs finished so far kept and plotted)."""
     from tdpo_jax.compare import CompareArgs
 
     args = parse_args(CompareArgs, argv, "python -m tdpo_jax.compare", CompareArgs.__doc__)
@@ -28,8 +29,25 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def _run(args: CompareArgs) -> None:
-    from tdpo_jax.compare import compare
+    from tdpo_jax.baselines.plot import plot_comparison
+    from tdpo_jax.compare import check_args, compare, plottable
     from tdpo_jax.rundir.directory import check_output_dir
+    from tdpo_jax.rundir.signals import run_stoppable
 
-    check_output_dir(args.out, "--out")  # before any method trains
-    compare(args)
+    checked = check_args(args)  # every input, before --out is made or anything trains
+    check_output_dir(args.out, "--out")
+    records: list = []
+
+    def on_stop(reason: str) -> None:
+        if records:
+            plot_comparison(plottable(records), args.out / "comparison.png", args.env)
+        done = ", ".join(f"{r['method']} seed {r['seed']}" for r in records) or "no run"
+        print(
+            f"stopped by {reason}: {done} finished and saved in {args.out} (the run in "
+            "progress is lost)",
+            flush=True,
+        )
+
+    run_stoppable(
+        lambda: compare(args, records, checked), on_stop, "keeping the runs finished so far"
+    )

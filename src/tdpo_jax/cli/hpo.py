@@ -32,7 +32,8 @@ class HpoArgs:
     Default: discount, wasserstein_coef, trust_region_radius,
     cg_damping, init_exploration_std and explorer_lr over a factor 10 either side of the env's."""
     set: tuple[str, ...] = ()
-    """Fixed TDPO settings for every trial as NAME=VALUE (e.g. --set num_pairs=64)."""
+    """Fixed TDPO settings for every trial as NAME=VALUE (e.g. --set num_pairs=64; a repeated --set
+    adds to the earlier ones)."""
     objective: Literal["final", "best_last_k"] = "final"
     """'final': the score of the last policy; 'best_last_k': the best score of the last k."""
     last_k: int = 10
@@ -63,7 +64,8 @@ class HpoArgs:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Entry point of `python -m tdpo_jax.hpo`; exits 2 with one line on bad input."""
+    """Entry point of `python -m tdpo_jax.hpo`; exits 2 with one line on bad input, 130 / 143
+    after SIGINT / SIGTERM (the study keeps its finished trials, the outputs their last batch)."""
     args = parse_args(HpoArgs, argv, "python -m tdpo_jax.hpo", HpoArgs.__doc__)
     enable_x64(args.x64)
     import optuna
@@ -74,9 +76,15 @@ def main(argv: list[str] | None = None) -> None:
 
 def _run(args: HpoArgs) -> None:
     from tdpo_jax import envs
+    from tdpo_jax.config import check_horizon, for_env
+    from tdpo_jax.fields import check_seed
     from tdpo_jax.hpo import SearchSettings, run_search
     from tdpo_jax.rundir.directory import check_output_dir
+    from tdpo_jax.rundir.signals import run_stoppable
     from tdpo_jax.sharding import describe_devices, lane_mesh
+
+    check_seed(args.eval_seed, "eval_seed")
+    check_seed(args.sampler_seed, "sampler_seed")
 
     study_name = args.study_name or f"tdpo-{args.env}"
     if args.storage is not None and "://" not in args.storage:
@@ -108,6 +116,8 @@ def _run(args: HpoArgs) -> None:
     settings.check()
     devices = describe_devices(lane_mesh(args.devices).devices.flat)  # a bad count: refused here
     env = envs.make(args.env, **env_options)
+    config, _ = for_env(env, **settings.fixed)
+    check_horizon(env, config.horizon, args.env)
     check_output_dir(settings.out_dir, "--out-dir")  # before any trial trains
     if args.storage is not None and args.storage.startswith("sqlite:///"):
         Path(args.storage.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
@@ -115,4 +125,18 @@ def _run(args: HpoArgs) -> None:
         f"tdpo_jax.hpo: {args.env} on {devices}; {args.batch} proposals × {args.seeds} seeds "
         f"per batch, {args.iterations} iterations each"
     )
-    run_search(env, settings, args.storage, study_name)
+
+    def on_stop(reason: str) -> None:
+        where = f"study {study_name!r} in {args.storage}" if args.storage else "the study"
+        again = (
+            "run the same command again to continue it (the trials cut short are asked again)"
+            if args.storage
+            else "it was in memory (no --storage), so it cannot be continued"
+        )
+        print(
+            f"stopped by {reason}: {where} keeps its finished trials and {settings.out_dir} "
+            f"holds the outputs as of the last finished batch; {again}",
+            flush=True,
+        )
+
+    run_stoppable(lambda: run_search(env, settings, args.storage, study_name), on_stop)

@@ -57,7 +57,8 @@ class CompareArgs:
     discount: float | None = None
     """Score discount γ (default: the env config's Table 3 γ, else its TDPO default)."""
     option: tuple[str, ...] = ()
-    """Method settings as METHOD.KEY=VALUE, e.g. ppo.reward_scaling=0.001 tdpo.discount=0.95."""
+    """Method settings as METHOD.KEY=VALUE, e.g. ppo.reward_scaling=0.001 tdpo.discount=0.95 (a
+    repeated --option adds to the earlier ones; names and values are checked before training)."""
     env_option: tuple[str, ...] = ()
     """Env config overrides as KEY=VALUE."""
     x64: bool = False
@@ -76,12 +77,19 @@ def parse_method_options(options: tuple[str, ...], methods: list[str]) -> dict[s
             raise ValueError(
                 f"bad --option {option!r}: expected METHOD.KEY=VALUE with METHOD in {known}"
             )
-        parsed[name].update(parse_env_options((rest,)))
+        key = rest.partition("=")[0]
+        if key in parsed[name]:
+            raise ValueError(f"--option {name}.{key} is given more than once; give it once")
+        parsed[name].update(parse_env_options((rest,), flag="--option"))
     return {m: parsed[m] for m in methods}  # options of methods not run are ignored
 
 
 def make_env(name: str, env_options: tuple[str, ...]) -> Any:
-    """Our registered env, or `brax:NAME` for one of Brax's own control tasks."""
+    """Our registered env, or `brax:NAME` for one of Brax's own control tasks.
+
+    Raises:
+      ValueError: an unknown name (listing the valid Brax tasks) or a bad env option.
+    """
     from tdpo_jax import envs
     from tdpo_jax.config import parse_env_options
 
@@ -89,8 +97,21 @@ def make_env(name: str, env_options: tuple[str, ...]) -> Any:
     if name.startswith("brax:"):
         import brax.envs
 
-        return brax.envs.get_environment(name.removeprefix("brax:"), **overrides)
+        task = name.removeprefix("brax:")
+        if task not in brax.envs._envs:
+            valid = ", ".join(f"brax:{t}" for t in sorted(brax.envs._envs))
+            raise ValueError(f"unknown Brax task {name!r}; valid: {valid}")
+        try:
+            return brax.envs.get_environment(task, **overrides)
+        except TypeError as error:
+            raise ValueError(f"--env-option for {name}: {error}") from None
     return envs.make(name, **overrides)
+
+
+class DivergedError(ValueError):
+    """A method's policy made the simulation diverge while it was scored (a NaN or inf score)."""
+
+    exit_status = 3  # the command's exit status (tdpo_jax.cli)
 
 
 def run_method(method: str, env: Any, args: CompareArgs, spec: Any, options: dict) -> list:
@@ -112,20 +133,90 @@ def run_method(method: str, env: Any, args: CompareArgs, spec: Any, options: dic
     return train(env, seeds, args.env_steps, spec, settings, args.num_evals, print)
 
 
-def compare(args: CompareArgs) -> list[dict[str, Any]]:
-    """Runs every method, writes its JSON files as it finishes, then the plot; returns records."""
-    from tdpo_jax.baselines.plot import plot_comparison
+def check_args(args: CompareArgs) -> tuple[list[str], dict[str, dict], Any, Any]:
+    """Every input of a comparison checked before anything trains or is written: the methods,
+    counts, seeds, the scoring horizon and discount, and every method's options (names and
+    values; TDPO's as `for_env` checks them, on the env it trains).
+
+    Returns:
+      (methods, their options, the env, the scoring spec).
+    """
     from tdpo_jax.baselines.scoring import scoring_spec
+    from tdpo_jax.config import check_horizon
+    from tdpo_jax.fields import check_seed
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     for method in methods:
         method_table.method_settings(method, args.env, {})  # unknown names fail before training
-    if args.seeds < 1 or args.env_steps < 1 or args.num_evals < 1:
-        raise ValueError("--seeds, --env-steps and --num-evals must be ≥ 1")
+    if len(set(methods)) != len(methods):
+        raise ValueError(f"--methods {args.methods!r} names a method twice; name each once")
+    if args.seeds < 1 or args.env_steps < 1 or args.num_evals < 1 or args.episodes < 1:
+        raise ValueError("--seeds, --env-steps, --num-evals and --episodes must be ≥ 1")
+    check_seed(args.seeds - 1, "--seeds − 1")
+    check_seed(args.eval_seed, "eval_seed")
+    if args.horizon is not None and args.horizon < 1:
+        raise ValueError(f"invalid --horizon {args.horizon}; valid: an integer ≥ 1")
+    if args.discount is not None and not 0.0 < args.discount <= 1.0:
+        raise ValueError(f"invalid --discount {args.discount}; valid: 0 < discount ≤ 1")
     options = parse_method_options(args.option, methods)
     env = make_env(args.env, args.env_option)
     overrides = {k: v for k, v in (("horizon", args.horizon), ("discount", args.discount)) if v}
     spec = scoring_spec(env, args.episodes, args.eval_seed, **overrides)
+    check_horizon(env, spec.horizon, args.env, "--horizon")
+    for method in methods:
+        method_table.check_method_options(method, options[method])
+    if "tdpo" in methods:
+        _check_tdpo(env, args, spec, options["tdpo"])
+    return methods, options, env, spec
+
+
+def _check_tdpo(env: Any, args: CompareArgs, spec: Any, options: dict[str, Any]) -> None:
+    """TDPO's settings on this env, and a budget of at least one of its iterations."""
+    from tdpo_jax.config import check_horizon, for_env
+    from tdpo_jax.iteration import steps_per_iteration
+    from tdpo_jax.train.program import check_iteration_steps
+
+    settings = dict(options)
+    if not hasattr(env, "tdpo_defaults"):  # as train_tdpo: the scoring horizon and discount
+        settings = {"horizon": spec.horizon, "discount": spec.discount, **settings}
+    try:
+        config, _ = for_env(env, **settings)
+        check_horizon(env, config.horizon, args.env)
+        check_iteration_steps(env, config)
+    except ValueError as error:
+        raise ValueError(f"--option tdpo…: {error}") from None
+    per_iteration = steps_per_iteration(config, env.action_size)
+    if args.env_steps < per_iteration:
+        raise ValueError(
+            f"--env-steps {args.env_steps} is less than one TDPO iteration ({per_iteration} "
+            "steps); valid: at least that many"
+        )
+
+
+def plottable(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The records with null scores (a diverged simulation) as NaN, which the plot skips."""
+    nan = float("nan")
+    return [
+        {**r, "curve_payoff": [nan if p is None else p for p in r["curve_payoff"]]} for r in records
+    ]
+
+
+def compare(
+    args: CompareArgs, records: list[dict[str, Any]] | None = None, checked: tuple | None = None
+) -> list[dict]:
+    """Runs every method, writes its JSON files as it finishes, then the plot; returns records.
+
+    Args:
+      records: the list to append each finished run's record to (a caller that stops the
+        comparison early plots what it holds); default a new one.
+      checked: what `check_args(args)` returned, if the caller ran it already.
+    Raises:
+      ValueError: a bad input, before anything trains (`check_args`).
+      DivergedError: after everything is written, when some policy's score was not finite.
+    """
+    from tdpo_jax.baselines.plot import plot_comparison
+
+    methods, options, env, spec = checked or check_args(args)
     extra = {
         "env": args.env,
         "env_options": list(args.env_option),
@@ -135,11 +226,23 @@ def compare(args: CompareArgs) -> list[dict[str, Any]]:
         # comparison (TDPO's seeds are not sharded here, as the baselines' runs are not)
         "device": jax.devices()[0].device_kind,
     }
-    records = []
+    records = [] if records is None else records
+    diverged = []
     for method in methods:
         for run in run_method(method, env, args, spec, options[method]):
             path = run.save(args.out, extra)
             records.append(json.loads(path.read_text()))
-            print(f"{method} seed {run.seed}: final payoff {run.final_payoff:+.4f} → {path}")
-    plot_comparison(records, args.out / "comparison.png", args.env)
+            if run.finite():
+                print(f"{method} seed {run.seed}: final payoff {run.final_payoff:+.4f} → {path}")
+            else:
+                diverged.append(f"{method} seed {run.seed}")
+                print(
+                    f"{method} seed {run.seed}: the score is not finite (recorded as null) → {path}"
+                )
+    plot_comparison(plottable(records), args.out / "comparison.png", args.env)
+    if diverged:
+        raise DivergedError(
+            f"the simulation diverged while scoring {', '.join(diverged)} (a NaN or inf payoff, "
+            f"recorded as null in their JSON files under {args.out}); the other runs are complete"
+        )
     return records

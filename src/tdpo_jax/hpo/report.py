@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 from brax.envs.base import Env
 
 from tdpo_jax.config import for_env
+from tdpo_jax.files import write_atomic
 
 if TYPE_CHECKING:
     import optuna
@@ -89,7 +90,7 @@ def write_outputs(
     out = Path(settings.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows = trial_rows(study)
-    (out / "trials.json").write_text(json.dumps(rows, indent=1))
+    write_atomic(out / "trials.json", json.dumps(rows, indent=1))  # a kill keeps the last whole
     plot_progress(rows, out / "hpo_progress.png", title=f"{settings.env}: {study_name}")
     complete = [row for row in rows if row["state"] == "COMPLETE"]
     summary: dict[str, Any] = {
@@ -116,9 +117,11 @@ def write_outputs(
         best_settings=best["settings"],
         train_command=train_command(settings, values),
     )
-    (out / "best_config.json").write_text(json.dumps(train_config(env, settings, values), indent=2))
+    write_atomic(
+        out / "best_config.json", json.dumps(train_config(env, settings, values), indent=2)
+    )
     summary["files"]["best_config"] = str(out / "best_config.json")
-    (out / "best_trial.json").write_text(json.dumps(summary, indent=2))
+    write_atomic(out / "best_trial.json", json.dumps(summary, indent=2))
     return summary
 
 

@@ -85,7 +85,8 @@ def run_sweep(
       devices: local devices the lanes are split over (None: all; `sharding.run_lanes`). Each
         lane gets the bits it gets on one device.
       progress_fn: if given, called by a host callback every `progress_every` iterations,
-        once per lane (`make_train`'s progress_fn; padding copies stay quiet); off by default.
+        once per lane (`make_train`'s progress_fn; padding copies stay quiet), with the lane's
+        index in `points` as `metrics["train/lane"]`; off by default.
       **settings: fixed TDPO settings (TDPOConfig or HParams fields) for all lanes.
     Raises:
       ValueError: a bad grid key or value (naming it), a bad setting, a count < 1, or more
@@ -110,7 +111,7 @@ def run_sweep(
     train = make_train(
         env, config, iterations, progress_fn=progress_fn, progress_every=progress_every
     )
-    _, metrics = sharding.run_lanes(jax.vmap(train), mesh, keys, hparams, mark_padding=True)
+    _, metrics = _run_lanes(train, mesh, keys, hparams)
     payoff = np.asarray(jax.device_get(metrics.normalized_payoff))  # [lanes, iterations]
     rejected = np.asarray(jax.device_get(metrics.rejected)).sum(axis=1)  # [lanes]
     elapsed = time.perf_counter() - start
@@ -129,6 +130,18 @@ def run_sweep(
         "payoff_curves": payoff.tolist(),
         "device": sharding.describe_devices(mesh.devices.flat),
     }
+
+
+def _run_lanes(train: Any, mesh: Any, keys: jax.Array, hparams: HParams) -> Any:
+    """`sharding.run_lanes` of the vmapped `train`, with each lane's index as its third
+    argument (-1 on the padding copies, which stay quiet): the progress reports name their lane,
+    so a sweep that is stopped keeps every lane's curve so far."""
+    lanes = len(keys)
+    size = sharding.padded_size(lanes, mesh.size)
+    padded = sharding.pad_lanes((keys, hparams), size)
+    ids = jnp.where(jnp.arange(size) < lanes, jnp.arange(size), -1)
+    outputs = sharding.shard_lanes(jax.vmap(train), mesh)(*padded, ids)
+    return sharding.drop_padding(outputs, lanes)
 
 
 def format_table(result: dict[str, Any]) -> str:

@@ -1,0 +1,66 @@
+"""Ctrl-C and SIGTERM on the tools whose work is one compiled program or a library's loop: the
+sweep keeps every lane's curve so far, the search its finished trials, the comparison its
+finished runs; each exits 130 / 143 within seconds, without a traceback."""
+
+import json
+import signal
+import time
+
+import pytest
+from support.cli import Child, compile_cache_env, wait_for
+
+SMALL = ["--set", "num_pairs=4", "--set", "horizon=20", "--set", "line_search_states=2"]
+
+
+@pytest.fixture(scope="module")
+def child_env(tmp_path_factory):
+    return compile_cache_env(tmp_path_factory.mktemp("jax_cache"))
+
+
+def stop(child, signum, after):
+    """Sends `signum` once `after` holds; returns (exit status, output, seconds to exit)."""
+    assert wait_for(after, timeout=300), "".join(child.lines)
+    sent = time.monotonic()
+    child.proc.send_signal(signum)
+    code, out = child.finish(timeout=60)
+    return code, out, time.monotonic() - sent
+
+
+@pytest.mark.slow
+def test_a_stopped_sweep_keeps_every_lanes_curve_so_far(tmp_path, child_env):
+    args = ["--env", "pendulum", *SMALL, "--seeds", "2", "--grid", "cg_damping=0.01,0.1",
+            "--iterations", "1000000", "--progress-every", "5", "--json", "sweep.json"]  # fmt: skip
+    child = Child(args, tmp_path, child_env, module="tdpo_jax.sweep")
+    code, out, waited = stop(child, signal.SIGINT, lambda: child.said("it     10 |"))
+    assert code == 128 + signal.SIGINT, out
+    assert waited < 15 and "Traceback" not in out
+    assert "stopped by SIGINT" in out
+    partial = json.loads((tmp_path / "sweep.json").read_text())
+    assert partial["interrupted"] == "SIGINT" and partial["lanes"] == 4
+    for point in partial["points"]:
+        assert point["reported_iterations"][:2] == [5, 10] and len(point["payoffs"]) >= 2
+    assert {(p["seed"], p["cg_damping"]) for p in partial["points"]} == {
+        (s, d) for s in (0, 1) for d in (0.01, 0.1)
+    }
+
+
+@pytest.mark.slow
+def test_a_stopped_search_and_comparison_exit_at_once(tmp_path, child_env):
+    hpo = ["--env", "pendulum", *SMALL, "--trials", "4", "--batch", "2", "--seeds", "1",
+           "--iterations", "1000000", "--out-dir", "o", "--storage", "sqlite:///s.db"]  # fmt: skip
+    child = Child(hpo, tmp_path, child_env, module="tdpo_jax.hpo")
+    code, out, waited = stop(child, signal.SIGTERM, lambda: child.said("searching"))
+    assert code == 128 + signal.SIGTERM, out
+    assert waited < 15 and "Traceback" not in out
+    assert "stopped by SIGTERM" in out and "run the same command again" in out
+
+    compare = ["--env", "pendulum", "--methods", "tdpo", "--seeds", "1", "--out", "cmp",
+               "--env-steps", "1000000000", "--num-evals", "2", "--episodes", "2",
+               "--option", "tdpo.num_pairs=4", "--option", "tdpo.horizon=20"]  # fmt: skip
+    child = Child(compare, tmp_path, child_env, module="tdpo_jax.compare")
+    assert wait_for(lambda: (tmp_path / "cmp").is_dir(), timeout=300)
+    time.sleep(2)  # TDPO compiles and trains: one chunk would take hours
+    code, out, waited = stop(child, signal.SIGINT, lambda: True)
+    assert code == 128 + signal.SIGINT, out
+    assert waited < 15 and "Traceback" not in out
+    assert "stopped by SIGINT: no run finished" in out
