@@ -28,9 +28,11 @@ COMMANDS = {"train": train.main, "sweep": sweep.main, "bench": bench.main,
             "hpo": hpo.main, "export": export.main}  # fmt: skip
 EVAL = ["--env", "pendulum", "--policy"]
 RENDER = ["--env", "pendulum", "--policy", "{good}", "--out", "{scratch}/p.gif"]
-COMPARE = ["--env", "pendulum", "--methods", "tdpo", "--seeds", "1", "--out", "{scratch}/compare"]
+COMPARE = ["--env", "pendulum", "--out", "{scratch}/compare"]
 HPO = ["--env", "pendulum", "--out-dir", "{scratch}/hpo"]
 EXPORT = ["--policy", "{good}", "--format", "c", "--out", "{scratch}/export"]
+EXPORT_ANY = ["--policy", "{good}", "--out", "{scratch}/export"]  # --format given by the case
+SMALL_RUN = ["--num-pairs", "4", "--line-search-states", "2"]
 
 # (command, arguments, text the one error line must contain). {name} is a file from `inputs`.
 CASES = [
@@ -70,8 +72,8 @@ CASES = [
     ("train", ["--env", "pendulum", "--iterations", "abc"], "Error parsing --iterations"),
     ("train", ["--env", "pendulum", "--num-timesteps", "0"], "--num-timesteps 0 must be ≥ 1"),
     ("train", ["--env", "pendulum", "--iterations", "5", "--num-timesteps", "9"], "not both"),
-    ("train", ["--env", "pendulum", "--chunk", "0"], "chunk_size=0 must be ≥ 1"),
-    ("train", ["--env", "pendulum", "--chunk-seconds", "0"], "chunk_seconds=0.0 must be > 0"),
+    ("train", ["--env", "pendulum", "--chunk", "0"], "chunk_size=0 (--chunk); valid: an integer"),
+    ("train", ["--env", "pendulum", "--chunk-seconds", "0"], "chunk_seconds=0.0 (--chunk-seconds)"),
     ("train", ["--env", "pendulum", "--keep-checkpoints", "0"], "invalid keep_checkpoints=0"),
     ("train", ["--env", "pendulum", "--checkpoint-every", "0"], "invalid checkpoint_every=0"),
     ("train", ["--env", "pendulum", "--checkpoint-every-s", "-1"], "checkpoint_every_s=-1.0"),
@@ -90,7 +92,7 @@ CASES = [
     ("train", ["--env", "pendulum_nlr_v1", "--env-option", "T_des=0"], "invalid T_des=0"),
     ("train", ["--env", "pendulum", "--run-dir", "{nonempty}"], "is not empty"),
     ("train", ["--env", "pendulum", "--run-dir", "{a_file}"], "is a file, not a directory"),
-    ("train", ["--env", "pendulum", "--run-dir", "{a_file}/sub"], "Not a directory"),
+    ("train", ["--env", "pendulum", "--run-dir", "{a_file}/sub"], "is a file, not a directory"),
     ("train", ["--env", "pendulum", "--run-dir", "{nonempty}", "--overwrite"], "also holds"),
     ("train", [], "--env NAME is required (or --resume RUN_DIR, or --config FILE)"),
     ("train", ["--resume", "{nonempty}/nothing"], "no run there (no config.json)"),
@@ -162,7 +164,7 @@ CASES = [
     ("compare", ["--env", "nope", *COMPARE[2:]], "unknown environment 'nope'"),
     ("compare", [*COMPARE[:-1], "{a_file}"], "is a file, not a directory"),
     ("compare", [*COMPARE[:-1], "{a_file}/sub"], "--out '"),
-    ("compare", [*COMPARE, "--seeds", "0"], "--seeds, --env-steps and --num-evals must be ≥ 1"),
+    ("compare", [*COMPARE, "--seeds", "0"], "--seeds, --env-steps, --num-evals and"),
     ("compare", [*COMPARE, "--env-steps", "-5"], "must be ≥ 1"),
     ("compare", [*COMPARE, "--methods", "tdpo,ppq"], "ppq"),
     ("compare", [*COMPARE, "--option", "tdpo:discount=0.9"], "bad --option 'tdpo:discount=0.9'"),
@@ -180,9 +182,78 @@ CASES = [
     ("export", [*EXPORT, "--json", "{nonempty}"], "--json '"),
     ("export", [*EXPORT, "--check-samples", "0"], "--check-samples must be ≥ 1, got 0"),
     ("export", [*EXPORT, "--name", "a-b"], "'a-b' is not a C identifier"),
-    ("export", [*EXPORT, "--format", "onnx", "--bench"], "--bench times the C export"),
+    ("export", [*EXPORT_ANY, "--format", "onnx", "--bench"], "--bench times the C export"),
     ("export", ["--policy", "{truncated}", *EXPORT[2:]], "is not a readable policy .npz"),
-    ("export", [*EXPORT, "--format", "zip"], "--format"),
+    ("export", [*EXPORT_ANY, "--format", "zip"], "--format"),
+    # Issue 19: values that mean something else, repeated flags, and non-finite policies.
+    ("train", ["--env", "pendulum", "--seed", "1", "--seed", "2"], "--seed is given more than"),
+    ("train", ["--env", "pendulum", "--x64", "--no-x64"], "is given more than once"),
+    (
+        "train",
+        ["--env", "pendulum", "--env-option", "dt=0.04", "--env-option", "dt=0.05"],
+        "--env-option sets 'dt' more than once",
+    ),
+    ("train", ["--env", "pendulum", "--seed", "4294967296"], "invalid seed=4294967296; valid"),
+    ("train", ["--env", "pendulum", "--seed", "-1"], "invalid seed=-1; valid: an integer 0 ≤"),
+    ("train", ["--config", "{x64_no}"], "invalid x64='no'; valid: True or False"),
+    ("train", ["--config", "{seed_abc}"], "invalid seed='abc'"),
+    ("train", ["--config", "{seed_float}"], "invalid seed=1.5"),
+    (
+        "train",
+        ["--env", "pendulum", "--env-option", "episode_length=1", "--horizon", "20"],
+        "invalid horizon=20: pendulum's episodes are 1 steps long",
+    ),
+    ("train", ["--env", "pendulum", "--num-pairs", "1000000000"], "valid: fewer than 2**32"),
+    ("train", ["--env", "pendulum", "--log", "tensorboard", "--log", "none"], "--log is given"),
+    ("sweep", ["--env", "pendulum", "--set", "horizon=500"], "pendulum's episodes are 200 steps"),
+    (
+        "sweep",
+        ["--env", "pendulum", "--grid", "cg_damping=1", "--grid", "cg_damping=2"],
+        "--grid names 'cg_damping' twice",
+    ),
+    ("sweep", ["--env", "pendulum", "--seeds", "2", "--seeds", "3"], "--seeds is given more"),
+    ("evaluate", [*EVAL, "{good}", "--horizon", "100000"], "invalid --horizon=100000"),
+    ("evaluate", [*EVAL, "{good}", "--seed", "-5"], "invalid seed=-5"),
+    ("evaluate", [*EVAL, "{zero_std}"], "transform.obs_std[1] = 0.0; every element must be"),
+    ("evaluate", [*EVAL, "{nan_scale}"], "transform.action_scale[0] = nan"),
+    (
+        "render",
+        [*RENDER, "--strip-times", "5", "-1", "--duration", "0.5"],
+        "--strip-times 5 is outside the episode drawn; valid: times in 0 … 0.5 s",
+    ),
+    ("render", [*RENDER, "--duration", "100000"], "invalid --duration 100000.0 s"),
+    ("render", [*RENDER[:2], "--policy", "{nan_policy}", *RENDER[4:]], "is not finite"),
+    (
+        "compare",
+        [*COMPARE, "--methods", "tdpo,ppo", "--option", "ppo.learning_rate=-1"],
+        "invalid --option ppo.learning_rate=-1; valid: a finite number > 0",
+    ),
+    (
+        "compare",
+        [*COMPARE, "--methods", "ppo", "--option", "ppo.nosuch=1"],
+        "ppo has no setting 'nosuch'",
+    ),
+    (
+        "compare",
+        [*COMPARE, "--methods", "tdpo,trpo", "--option", "trpo.gamma=2"],
+        "invalid --option trpo.gamma=2",
+    ),
+    ("compare", [*COMPARE, "--option", "tdpo.num_pairs=0"], "invalid num_pairs=0"),
+    (
+        "compare",
+        [*COMPARE, "--option", "ppo.gamma=0.9", "--option", "ppo.gamma=0.8"],
+        "--option ppo.gamma is given more than once",
+    ),
+    ("compare", ["--env", "brax:nosuch", *COMPARE[2:]], "unknown Brax task 'brax:nosuch'"),
+    ("compare", [*COMPARE, "--horizon", "100000"], "invalid --horizon=100000"),
+    ("compare", [*COMPARE, "--methods", "tdpo", "--env-steps", "10"], "less than one TDPO"),
+    ("hpo", [*HPO, "--set", "horizon=500"], "pendulum's episodes are 200 steps long"),
+    ("hpo", [*HPO, "--eval-seed", "-1"], "invalid eval_seed=-1"),
+    ("hpo", [*HPO, "--set", "num_pairs=4", "--set", "num_pairs=8"], "sets 'num_pairs' more"),
+    ("export", [*EXPORT, "--name", "int"], "name 'int' is reserved in C"),
+    ("export", ["--policy", "{nan_policy}", *EXPORT[2:]], "is not finite"),
+    ("export", ["--policy", "{inf_policy}", *EXPORT_ANY[2:], "--format", "onnx"], "not finite"),
+    ("export", ["--policy", "{nan_policy}", *EXPORT_ANY[2:], "--format", "onnx"], "not finite"),
 ]
 
 
@@ -232,8 +303,23 @@ def inputs(tmp_path_factory):
         "bad_key": {**layers, "actor.weight": w1},
         "int_policy": {k: v.astype(np.int32) for k, v in layers.items()},
     }
+    variants["inf_policy"] = {**layers, "fc2_mu.bias": np.full(1, np.inf, np.float32)}
     for name, arrays in variants.items():
         files[name] = save_arrays(root / f"{name}.npz", **arrays)
+    transform = {"transform.squash": np.array("tanh"), "transform.action_scale": np.ones(1),
+                 "transform.obs_mean": np.zeros(3), "transform.obs_std": np.ones(3)}  # fmt: skip
+    bad_transforms = {
+        "zero_std": {"transform.obs_std": np.array([1.0, 0.0, 1.0])},
+        "nan_scale": {"transform.action_scale": np.array([np.nan])},
+    }
+    for name, change in bad_transforms.items():
+        files[name] = save_arrays(root / f"{name}.npz", **layers, **{**transform, **change})
+    configs = {"x64_no": {"env": "pendulum", "x64": "no"},
+               "seed_abc": {"env": "pendulum", "seed": "abc"},
+               "seed_float": {"env": "pendulum", "seed": 1.5}}  # fmt: skip
+    for name, content in configs.items():
+        files[name] = root / f"{name}.json"
+        files[name].write_text(json.dumps(content))
     return files
 
 

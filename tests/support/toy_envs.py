@@ -2,6 +2,7 @@
 
 * `SmoothOscillator`: smooth (no clipping, no wrap-around); the algorithm's tests.
 * `Integrator`: easy to learn in a few thousand steps; the baselines' short trainings.
+* `Unstable`: a simulation that diverges (its state overflows to inf within its episode).
 """
 
 from __future__ import annotations
@@ -95,3 +96,25 @@ class Integrator(Env):
     @property
     def backend(self) -> str:
         return "jax"
+
+
+class Unstable(Integrator):
+    """A simulation that diverges: x' = 10x + u, reward −x², x₀ ~ U[0.5, 1], T = 60. In float32
+    x overflows to inf near step 40, so every payoff of it is −inf or NaN, whatever the policy."""
+
+    horizon = 60
+
+    @property
+    def tdpo_defaults(self) -> dict:
+        return {"horizon": self.horizon, "discount": 0.95}
+
+    def reset(self, rng: jax.Array) -> State:
+        x = jax.random.uniform(rng, (1,), minval=0.5, maxval=1.0)
+        zero = jnp.zeros(())
+        return State((x, jnp.zeros((), jnp.int32)), x, zero, zero, {}, {})
+
+    def step(self, state: State, action: jax.Array) -> State:
+        x, t = state.pipeline_state
+        x = 10.0 * x + action
+        done = (t + 1 >= self.horizon).astype(x.dtype)
+        return state.replace(pipeline_state=(x, t + 1), obs=x, reward=-jnp.sum(x**2), done=done)

@@ -106,3 +106,18 @@ def test_leg_100hz_two_episodes_with_the_leg_plot(tmp_path, capsys):
     assert np.isfinite(out["normalized_discounted_payoff"])
     assert out["normalized_discounted_payoff"] <= 0.0
     assert (tmp_path / "leg.png").stat().st_size > 20_000
+
+
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")  # inf − inf
+def test_a_simulation_that_diverges_is_an_error_not_a_score(tmp_path, monkeypatch, capsys):
+    from support.toy_envs import Unstable
+
+    monkeypatch.setattr(envs, "make", lambda name, **options: Unstable())
+    path, _ = policy_file(tmp_path, Unstable())
+    out = tmp_path / "scores.json"
+    with pytest.raises(SystemExit) as stop:
+        main(["--env", "unstable", "--policy", str(path), "--episodes", "4", "--json", str(out)])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert stop.value.code == 3 and len(lines) == 1
+    assert lines[0].startswith("error: the score is not finite") and "diverged" in lines[0]
+    assert not out.exists()  # no NaN in a JSON file

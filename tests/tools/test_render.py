@@ -142,3 +142,14 @@ def test_cli_renders_a_pendulum_and_rejects_bad_input(tmp_path, capsys):
         with pytest.raises(SystemExit) as exit_:
             render_cli.main([*args, *extra])
         assert exit_.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_an_episode_that_diverges_is_not_drawn():
+    from tdpo_jax.render import check_finite_episode
+    from tdpo_jax.render.drawing import Episode
+
+    theta = np.array([0.1, 0.2, 0.4, np.nan, np.nan])
+    episode = Episode("pendulum", np.arange(5) * 0.05, {"theta": theta, "torque": np.zeros(5)}, 1)
+    with pytest.raises(ValueError, match=r"diverged: theta is not finite from step 3 \(t = 0.15"):
+        check_finite_episode(episode)
+    check_finite_episode(episode._replace(signals={"theta": np.zeros(5)}))

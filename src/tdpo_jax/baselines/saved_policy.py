@@ -15,6 +15,7 @@ Files are .npz with the MLP keys (`fc1.weight`, …) and `transform.*` keys.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import NamedTuple
 
@@ -23,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from brax.envs.base import Env, State, Wrapper
 
+from tdpo_jax.files import write_atomic
 from tdpo_jax.policy import Params, params_from_arrays, read_npz
 
 SQUASHES = ("none", "tanh", "clip")
@@ -93,7 +95,9 @@ def save_transformed_policy(path: str | Path, params: Params, transform: PolicyT
     flat[_PREFIX + "squash"] = np.array(transform.squash)
     for name in ("action_scale", "obs_mean", "obs_std"):
         flat[_PREFIX + name] = np.asarray(getattr(transform, name))
-    np.savez(path, **flat)
+    buffer = io.BytesIO()
+    np.savez(buffer, **flat)
+    write_atomic(path, buffer.getvalue())  # whole or not at all
 
 
 def has_transform(path: str | Path) -> bool:
@@ -119,8 +123,35 @@ def load_transformed_policy(
     squash = str(fields["squash"])
     if squash not in SQUASHES:
         raise ValueError(f"{path}: unknown squash {squash!r}; valid: {', '.join(SQUASHES)}")
+    check_transform_arrays(fields, path)
     transform = PolicyTransform(
         squash=squash,
         **{name: jnp.asarray(fields[name], dtype) for name in PolicyTransform._fields[1:]},
     )
     return params_from_arrays(flat, dtype, source=str(path)), transform
+
+
+# Transform array → (check of every element, what is valid): a zero std divides by zero and a
+# NaN scale makes every action NaN, which would score as NaN rather than fail.
+_TRANSFORM_RANGES = {
+    "action_scale": (lambda a: np.isfinite(a) & (a > 0), "finite and > 0"),
+    "obs_mean": (np.isfinite, "finite"),
+    "obs_std": (lambda a: np.isfinite(a) & (a > 0), "finite and > 0"),
+}
+
+
+def check_transform_arrays(fields: dict[str, np.ndarray], path: str | Path) -> None:
+    """Raises ValueError naming the first transform array with a bad element."""
+    for name, (ok, valid) in _TRANSFORM_RANGES.items():
+        values = np.asarray(fields[name])
+        if values.dtype.kind not in "fiu":
+            raise ValueError(
+                f"{path}: {_PREFIX}{name} holds {values.dtype} values; expected floats"
+            )
+        bad = ~np.asarray(ok(values.astype(np.float64)), bool)
+        if bad.any():
+            index = int(np.flatnonzero(bad.ravel())[0])
+            value = float(values.astype(np.float64).ravel()[index])
+            raise ValueError(
+                f"{path}: {_PREFIX}{name}[{index}] = {value!r}; every element must be {valid}"
+            )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 from typing import Any, Literal
 
@@ -41,12 +42,31 @@ class EvaluateArgs:
     'transformed' if the file has `transform.*` keys."""
 
 
+class NonFiniteScoreError(ValueError):
+    """The policy's score is NaN or inf: the simulation diverged on some initial state."""
+
+    exit_status = 3  # the command's exit status (tdpo_jax.cli)
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Entry point of `python -m tdpo_jax.evaluate`; exits 2 with one line on bad input."""
+    """Entry point of `python -m tdpo_jax.evaluate`; exits 2 with one line on bad input, 3 when
+    the score is not finite (nothing written)."""
     args = parse_args(EvaluateArgs, argv, "python -m tdpo_jax.evaluate", EvaluateArgs.__doc__)
     enable_x64(args.x64)
     results = run_or_exit(lambda: _run(args))
     print(json.dumps(results, indent=2))
+
+
+def check_finite_score(results: dict[str, Any], episodes: int) -> None:
+    """Raises NonFiniteScoreError unless every number of the results is finite (a diverging
+    simulation gives NaN or inf, which is neither a score nor standard JSON)."""
+    bad = sorted(k for k, v in results.items() if isinstance(v, float) and not math.isfinite(v))
+    if bad:
+        raise NonFiniteScoreError(
+            f"the score is not finite ({bad[0]} = {results[bad[0]]}): the simulation diverged "
+            f"(NaN or inf rewards or states) on at least one of the {episodes} initial states; "
+            "nothing was written"
+        )
 
 
 def _run(args: EvaluateArgs) -> dict[str, Any]:
@@ -54,6 +74,7 @@ def _run(args: EvaluateArgs) -> dict[str, Any]:
     import jax.numpy as jnp
 
     from tdpo_jax import envs
+    from tdpo_jax.config import check_horizon
     from tdpo_jax.evaluate import (
         check_policy_fits,
         evaluate_policy,
@@ -61,26 +82,30 @@ def _run(args: EvaluateArgs) -> dict[str, Any]:
         load_for_env,
         plot_episode,
     )
+    from tdpo_jax.fields import check_seed
     from tdpo_jax.files import write_atomic
     from tdpo_jax.rundir.directory import check_output_file
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be ≥ 1, got {args.episodes}")
-    for flag, path in (("--json", args.json), ("--plot", args.plot)):
-        if path is not None:
-            check_output_file(path, flag)  # before any work
+    check_seed(args.seed)
     if not args.policy.is_file():
         raise FileNotFoundError(f"policy file {str(args.policy)!r} does not exist")
     env = envs.make(args.env, **parse_env_options(args.env_option))
     params, env = load_for_env(args.policy, env, args.policy_kind)
     check_policy_fits(params, env, args.env)
     horizon, discount = horizon_and_discount(env, args.horizon, args.discount, args.env)
+    check_horizon(env, horizon, args.env, "--horizon")
+    for flag, path in (("--json", args.json), ("--plot", args.plot)):
+        if path is not None:
+            check_output_file(path, flag)  # once every input is checked, before any work
     dtype = jnp.zeros(()).dtype
     params = jax.tree.map(lambda x: x.astype(dtype), params)
     key = jax.random.PRNGKey(args.seed)
     results: dict[str, Any] = {"env": args.env, "policy": str(args.policy), "seed": args.seed}
     results.update(evaluate_policy(env, params, key, args.episodes, horizon, discount))
     results["dtype"] = str(dtype)
+    check_finite_score(results, args.episodes)
     if args.json:
         write_atomic(args.json, json.dumps(results, indent=2) + "\n")
     if args.plot:

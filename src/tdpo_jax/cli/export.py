@@ -75,7 +75,7 @@ def _export(args: ExportArgs) -> tuple[Any, list[Path]]:
     """Checks the arguments and the output paths, writes the export; returns (params, files)."""
     from tdpo_jax.export import export_policy
     from tdpo_jax.export.c import check_name
-    from tdpo_jax.policy import load_policy, policy_shapes
+    from tdpo_jax.policy import check_finite, load_policy, policy_shapes
     from tdpo_jax.rundir.directory import check_output_dir, check_output_file
 
     if not args.policy.is_file():
@@ -84,9 +84,9 @@ def _export(args: ExportArgs) -> tuple[Any, list[Path]]:
         raise ValueError("--bench times the C export; use it with --format c")
     if args.check_samples < 1:
         raise ValueError(f"--check-samples must be ≥ 1, got {args.check_samples}")
-    if args.format == "c":
-        check_name(args.name)
+    check_name(args.name)  # the C function's name; for ONNX the model's and the file's
     params = load_policy(args.policy)
+    check_finite(params, f"policy {str(args.policy)!r}")  # refused by both formats, first
     if args.json is not None:
         check_output_file(args.json, "--json")  # before any work
     check_output_dir(args.out, "--out")

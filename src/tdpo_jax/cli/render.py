@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 from typing import Any, Literal
 
@@ -54,7 +55,8 @@ class RenderArgs:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of `python -m tdpo_jax.render`; exits 2 with one line on bad input (a
-    RuntimeError too: MuJoCo's renderer without an OpenGL backend says what to set)."""
+    RuntimeError too: MuJoCo's renderer without an OpenGL backend says what to set), a NaN
+    policy or an episode that diverges included (nothing drawn)."""
     args = parse_args(RenderArgs, argv, "python -m tdpo_jax.render", RenderArgs.__doc__)
     enable_x64(args.x64)
     summary = run_or_exit(lambda: _run(args), also=(RuntimeError,))
@@ -66,7 +68,8 @@ def _run(args: RenderArgs) -> dict[str, Any]:
     import jax.numpy as jnp
 
     from tdpo_jax import envs
-    from tdpo_jax.policy import check_policy_fits, load_policy
+    from tdpo_jax.fields import check_seed
+    from tdpo_jax.policy import check_finite, check_policy_fits, load_policy
     from tdpo_jax.render import (
         DROP_HEIGHT,
         check_drop,
@@ -81,9 +84,6 @@ def _run(args: RenderArgs) -> dict[str, Any]:
         raise ValueError("nothing to write: pass --out VIDEO and/or --strip IMAGE")
     if not args.policy.is_file():
         raise FileNotFoundError(f"policy file {str(args.policy)!r} does not exist")
-    for flag, path in (("--out", args.out), ("--strip", args.strip)):
-        if path is not None:
-            check_output_file(path, flag)  # before any work
     leg = is_leg(envs.env_class(args.env))
     if args.drop_height is not None and (not leg or args.random_start):
         raise ValueError("--drop-height sets the leg's fixed drop: a leg env, no --random-start")
@@ -94,13 +94,35 @@ def _run(args: RenderArgs) -> dict[str, Any]:
     env = envs.make(args.env, **overrides)
     if leg and not args.random_start:
         check_drop(env, height)
+    check_seed(args.seed)
     params = load_policy(args.policy, dtype=jnp.zeros(()).dtype)
     check_policy_fits(params, env.observation_size, env.action_size, args.env)
-    horizon = env.tdpo_defaults["horizon"]
+    check_finite(params, f"policy {str(args.policy)!r}")  # a NaN policy draws nothing true
+    rate = control_rate(env)
+    episode = env.tdpo_defaults["horizon"]
+    horizon = episode
     if args.duration is not None:
-        horizon = round(args.duration * control_rate(env))
+        if not math.isfinite(args.duration):
+            raise ValueError(f"invalid --duration {args.duration}; valid: a finite number of s")
+        horizon = round(args.duration * rate)
         if horizon < 2:
             raise ValueError(f"--duration {args.duration} s is under two steps of {args.env}")
+        if horizon > episode:
+            raise ValueError(
+                f"invalid --duration {args.duration} s: {args.env}'s episodes last "
+                f"{episode / rate:g} s ({episode} steps); valid: 2 steps ({2 / rate:g} s) … "
+                f"{episode / rate:g} s"
+            )
+    end = horizon / rate
+    outside = [t for t in args.strip_times if not 0.0 <= t <= end]
+    if outside:
+        raise ValueError(
+            f"--strip-times {outside[0]:g} is outside the episode drawn; valid: times in "
+            f"0 … {end:g} s"
+        )
+    for flag, path in (("--out", args.out), ("--strip", args.strip)):
+        if path is not None:
+            check_output_file(path, flag)  # once every input is checked, before any work
     summary = render(
         env, params, jax.random.PRNGKey(args.seed), horizon, args.out, args.strip,
         fps=args.fps, slowdown=args.slowdown, size=(args.width, args.height),

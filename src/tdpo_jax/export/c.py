@@ -22,10 +22,28 @@ from tdpo_jax.policy import Params, policy_shapes
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
+# C99's keywords (and C11's, and the names <math.h> gives the function's only call): a function
+# named `int` or `tanhf` would not compile, or would replace the library's.
+C_RESERVED = frozenset({
+    "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else",
+    "enum", "extern", "float", "for", "goto", "if", "inline", "int", "long", "register",
+    "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch", "typedef",
+    "union", "unsigned", "void", "volatile", "while", "_Bool", "_Complex", "_Imaginary",
+    "_Alignas", "_Alignof", "_Atomic", "_Generic", "_Noreturn", "_Static_assert", "_Thread_local",
+    "tanhf", "main",
+})  # fmt: skip
+
+
 def check_name(name: str) -> None:
-    """Raises ValueError unless `name` is a C identifier (it names the function and files)."""
+    """Raises ValueError unless `name` is a C identifier (it names the function and files) and
+    no C keyword."""
     if not _IDENTIFIER.fullmatch(name):
         raise ValueError(f"name {name!r} is not a C identifier ([A-Za-z_][A-Za-z0-9_]*)")
+    if name in C_RESERVED:
+        raise ValueError(
+            f"name {name!r} is reserved in C (a keyword or a library name); choose another, "
+            "e.g. tdpo_policy"
+        )
 
 
 def ordered_layers(params: Params) -> list[str]:

@@ -146,6 +146,7 @@ def render(
     _check_outputs(env, out, strip, fps, slowdown, size, renderer, rate)  # before the rollout
     width, height = size
     episode = record_episode(env, params, key, horizon)
+    check_finite_episode(episode)
     summary: dict[str, Any] = {"kind": episode.kind, "duration_s": float(episode.time[-1])}
     if out is not None:
         indices = frame_indices(episode.time, fps, slowdown)
@@ -185,6 +186,19 @@ def _check_outputs(
         raise ValueError(
             f"--renderer mujoco needs an env with an MjModel (the leg), not {type(env).__name__}"
         )
+
+
+def check_finite_episode(episode: Episode) -> None:
+    """Raises ValueError if a recorded signal is NaN or inf (the simulation diverged): such an
+    episode is not drawn, since no frame after it would show what happened."""
+    for name, values in episode.signals.items():
+        bad = ~np.isfinite(np.asarray(values, np.float64))
+        if bad.any():
+            step = int(np.flatnonzero(bad)[0])
+            raise ValueError(
+                f"the simulation diverged: {name} is not finite from step {step} "
+                f"(t = {episode.time[step]:.4g} s); nothing was drawn"
+            )
 
 
 def check_drop(env: Env, height: float) -> None:
