@@ -29,7 +29,7 @@ from tdpo_jax.cli import train
 from tdpo_jax.policy import load_policy
 from tdpo_jax.rundir.directory import read_rows
 
-ITERATIONS = 60
+ITERATIONS = 80
 SMALL = ["--env", "pendulum", "--num-pairs", "4", "--horizon", "20", "--line-search-states", "2",
          "--iterations", str(ITERATIONS)]  # fmt: skip
 TIMING_KEYS = ("wall_time_s", "elapsed_s")
@@ -137,11 +137,13 @@ def test_a_run_dir_turned_read_only_mid_run_stops_cleanly_and_resumes(
 def test_kills_two_writers_and_a_double_ctrl_c_each_resumed_to_the_same_end(
     tmp_path, child_env, reference, capsys
 ):
-    """One run, interrupted five ways in turn and resumed after each: kill -9 at random
-    moments (seeded), kill -9 inside a checkpoint write, a second resume while one runs (refused,
-    naming the writer), an --overwrite while it runs (refused), and two SIGINTs 50 ms apart."""
+    """One run, interrupted in turn and resumed after each: kill -9 at a seeded random moment,
+    kill -9 inside a checkpoint write, a second resume and an --overwrite while it runs (both
+    refused, naming the writer), two SIGINTs 50 ms apart, a SIGTERM, and kill -9 just after a
+    resume; it ends with the uninterrupted run's bits. (This is the kill -9 / SIGTERM / resume
+    test that tests/runs/test_runs.py held before, grown.)"""
     run = tmp_path / "run"
-    first, second = sorted(random.Random(19).sample(range(3, ITERATIONS - 10), 2))
+    first, second = sorted(random.Random(19).sample(range(3, 40), 2))
     args = [*SMALL, "--chunk", "1", "--checkpoint-every", "1", "--log", "none"]
     child = Child([*args, "--run-dir", "run"], tmp_path, child_env)
     assert wait_for(lambda: row_count(run) >= first)
@@ -165,13 +167,21 @@ def test_kills_two_writers_and_a_double_ctrl_c_each_resumed_to_the_same_end(
         assert f"pid {child.proc.pid}" in line
     child.proc.send_signal(signal.SIGINT)
     time.sleep(0.05)
-    child.proc.send_signal(signal.SIGINT)  # while the first one's save runs
+    child.proc.send_signal(signal.SIGINT)  # during the first one's save, or just after it
     code, out = child.finish()
     assert code == 128 + signal.SIGINT, out
-    assert "still saving" in out and "Traceback" not in out
+    assert "Traceback" not in out and "--resume run" in out
     assert (run / "policy_interrupted.npz").exists()
     saved = max(int(p.name) for p in (run / "checkpoint").iterdir())
     assert saved == row_count(run) >= second  # the state at the stop, and its rows, kept
+
+    child = Child(["--resume", "run"], tmp_path, child_env)
+    assert wait_for(lambda: child.said("resuming") and row_count(run) >= saved + 3)
+    child.proc.send_signal(signal.SIGTERM)  # graceful: saves the last completed state
+    code, out = child.finish()
+    assert code == 128 + signal.SIGTERM, out
+    assert "SIGTERM" in out and "--resume run" in out and "Traceback" not in out
+    saved = max(int(p.name) for p in (run / "checkpoint").iterdir())
 
     child = Child(["--resume", "run"], tmp_path, child_env)
     assert wait_for(lambda: child.said("resuming") and row_count(run) >= saved + 3)

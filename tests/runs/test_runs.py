@@ -1,5 +1,6 @@
-"""Runs that survive: kill -9 / SIGTERM / SIGINT and --resume end bit-identical to an
-uninterrupted run; Ctrl-C is honoured within seconds during a long chunk; chunking changes no bit.
+"""Runs that survive: Ctrl-C is honoured within seconds during a long chunk, --resume continues to a
+larger budget and clears what an interrupted run left, chunking changes no bit. (kill -9, SIGTERM
+and a double SIGINT, each resumed to an uninterrupted run's bits: tests/runs/test_faults.py.)
 
 The subprocess runs share a persistent JAX compilation cache (set through the environment of the
 child processes only), so each process compiles its chunk once for the whole module.
@@ -18,7 +19,6 @@ from support.toy_envs import SmoothOscillator
 
 from tdpo_jax.config import for_env
 from tdpo_jax.iteration import steps_per_iteration
-from tdpo_jax.policy import load_policy
 from tdpo_jax.rundir.directory import read_rows, truncate_metrics
 from tdpo_jax.train import ChunkSizer, fit
 
@@ -37,47 +37,8 @@ def row_count(run_dir):
     return len(path.read_text().splitlines()) if path.exists() else 0
 
 
-def writing_checkpoint(run_dir):
-    return any("tmp" in p.name for p in (run_dir / "checkpoint").glob("*"))
-
-
 def untimed(rows):
     return [{k: v for k, v in row.items() if k not in TIMING_KEYS} for row in rows]
-
-
-def test_kill9_sigterm_and_resume_end_bit_identical(tmp_path, child_env):
-    args = [*TINY, *HORIZON, "--iterations", "24", "--checkpoint-every", "1"]
-    assert Child([*args, "--run-dir", "ref"], tmp_path, child_env).finish()[0] == 0
-
-    run = tmp_path / "run"
-    child = Child([*args, "--run-dir", "run"], tmp_path, child_env)
-    assert wait_for(lambda: row_count(run) >= 4)
-    child.proc.kill()  # kill -9 between checkpoints: rows past the last checkpoint are on disk
-    child.finish()
-    # A resumed process cuts metrics.jsonl back to its checkpoint before it says "resuming".
-    child = Child(["--resume", "run"], tmp_path, child_env)
-    assert wait_for(lambda: child.said("resuming") and writing_checkpoint(run))
-    child.proc.kill()  # kill -9 while orbax writes a checkpoint
-    killed_at = row_count(run)
-    child.finish()
-    child = Child(["--resume", "run"], tmp_path, child_env)
-    assert wait_for(lambda: child.said("resuming") and row_count(run) >= min(killed_at + 3, 22))
-    child.proc.send_signal(signal.SIGTERM)  # graceful: saves the last completed state
-    code, out = child.finish()
-    assert code == 128 + signal.SIGTERM, out
-    assert "SIGTERM" in out and "--resume run" in out
-    assert (run / "policy_interrupted.npz").exists()
-    code, out = Child(["--resume", "run"], tmp_path, child_env).finish()
-    assert code == 0, out
-    assert "resuming" in out and "done: 24 iterations" in out
-
-    chex.assert_trees_all_equal(
-        load_policy(run / "policy.npz"), load_policy(tmp_path / "ref" / "policy.npz")
-    )
-    rows, ref_rows = read_rows(run / "metrics.jsonl"), read_rows(tmp_path / "ref/metrics.jsonl")
-    assert [r["iteration"] for r in rows] == list(range(1, 25))
-    assert untimed(rows) == untimed(ref_rows)
-    assert sorted(int(p.name) for p in (run / "checkpoint").iterdir()) == [22, 23, 24]
 
 
 def test_ctrl_c_during_a_long_chunk_is_honoured_within_seconds(tmp_path, child_env):
@@ -282,3 +243,25 @@ def test_resume_leftovers_are_cleared_and_said(tmp_path, capsys, monkeypatch):
     out = capsys.readouterr().out
     assert "cannot be resumed" in out and "--resume" not in out.replace("--resume would", "")
     assert (tmp_path / "other" / "policy_interrupted.npz").exists()
+
+
+def test_a_second_signal_never_cuts_the_save_short(capsys):
+    from tdpo_jax.rundir import signals
+
+    stop = signals.StopOnSignals()
+    stop._handle(signal.SIGINT, None)
+    assert stop.reason() == "SIGINT"
+    stop._handle(signal.SIGTERM, None)  # no exception: the save goes on
+    assert stop.reason() == "SIGINT"
+    err = capsys.readouterr().err
+    assert "SIGINT: stopping" in err and "SIGTERM: still saving" in err
+    # once a command serves a stop, a late signal only says so (no KeyboardInterrupt)
+    previous = signals.command_handlers()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGINT)  # before any stop: Ctrl-C interrupts as usual
+        signals.StopOnSignals()._handle(signal.SIGINT, None)
+        signal.raise_signal(signal.SIGINT)
+        assert "SIGINT: already stopping" in capsys.readouterr().err
+    finally:
+        signals.restore_handlers(previous)

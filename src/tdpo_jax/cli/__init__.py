@@ -77,8 +77,9 @@ def run_or_exit(fn: Callable[[], Any], also: tuple[type[Exception], ...] = ()) -
     ImportError of a missing optional extra) becomes one `error:` line on stderr and exit 2 (or
     the error's own `exit_status`: 3, 4), a served stop request the exit status of its signal,
     and a Ctrl-C that came before the command's own handling one line and exit 130."""
-    from tdpo_jax.rundir.signals import StopRequested
+    from tdpo_jax.rundir.signals import StopRequested, command_handlers, restore_handlers
 
+    previous = command_handlers()
     try:
         return fn()
     except StopRequested as stop:
@@ -86,7 +87,13 @@ def run_or_exit(fn: Callable[[], Any], also: tuple[type[Exception], ...] = ()) -
     except KeyboardInterrupt:
         exit_with_error("stopped by SIGINT (Ctrl-C) before the command finished", 130)
     except (*USER_ERRORS, *also) as error:
-        exit_with_error(str(error), getattr(error, "exit_status", 2))
+        status = getattr(error, "exit_status", 2)
+        if status == WRITE_FAILED:  # a library thread may hang on the failed disk: leave at once
+            print(f"error: {' '.join(str(error).split())}", file=sys.stderr, flush=True)
+            exit_now(status)
+        exit_with_error(str(error), status)
+    finally:
+        restore_handlers(previous)
 
 
 def parse_args(cls: type, argv: list[str] | None, prog: str, description: str | None = None):

@@ -53,16 +53,6 @@ class RunArgs:
         _flag("Budget in env steps instead of --iterations, rounded up to whole iterations "
               "(every iteration simulates the same number of steps).", "(default: none)", "INT"),
     ] = None  # fmt: skip
-    chunk: Annotated[
-        int | None,
-        _flag("Iterations per jitted chunk; progress, metrics and checkpoints happen between "
-              "chunks.", "(default: one iteration, then chunks of about --chunk-seconds)",
-              "INT"),
-    ] = None  # fmt: skip
-    chunk_seconds: Annotated[
-        float | None,
-        _flag("Wall seconds per chunk when --chunk is not given.", "(default: 20)", "FLOAT"),
-    ] = None
     seed: Annotated[
         int | None,
         _flag("PRNG seed of the policy initialisation and of all sampling.",
@@ -106,10 +96,11 @@ def run_flag_fields() -> list[tuple]:
     fields = []
     for flag, _, hint, help_text, default_hint in run_flags():
         default = _option_defaults()[flag]
+        shown = None if hint is bool else metavar(hint)
         if flag == "log":  # a comma-separated string on the command line
-            hint, default = str, ",".join(default)
+            hint, default, shown = str, ",".join(default), "TARGETS"
             help_text += " Available: " + ", ".join(_sink_names()) + "."
-        argument = _flag(help_text, default_hint, None if hint is bool else metavar(hint))
+        argument = _flag(help_text, default_hint, shown)
         fields.append((flag, Annotated[hint, argument], dataclasses.field(default=default)))
     return fields
 

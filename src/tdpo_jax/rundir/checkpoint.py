@@ -2,7 +2,7 @@
 
 `RunCheckpoints` keeps a run's periodic checkpoints with orbax's `CheckpointManager`: each step
 directory holds the whole `TrainState` and a JSON record (the run's config, the iteration, env
-steps and the metrics.jsonl offset reached), is written asynchronously while training goes on,
+steps and the metrics.jsonl offset reached), is written synchronously between chunks,
 appears atomically (orbax writes a temporary directory and renames it when complete, so a kill
 during a write leaves the previous checkpoints intact) and only the last `keep` are kept.
 
@@ -96,7 +96,10 @@ class RunCheckpoints:
         options = ocp.CheckpointManagerOptions(
             max_to_keep=keep,
             create=True,
-            enable_async_checkpointing=True,
+            # Synchronous: a run's state is kilobytes, so an asynchronous save gains nothing, and
+            # a failed one (a full disk, a read-only directory) left orbax's commit threads
+            # waiting for signals that never came, which held the process at exit forever.
+            enable_async_checkpointing=False,
             cleanup_tmp_directories=True,  # what a kill during a write left behind
         )
         self.manager = ocp.CheckpointManager(self.directory, options=options)
@@ -109,8 +112,12 @@ class RunCheckpoints:
         return self.every_s is not None and time.monotonic() - self.last_save >= self.every_s
 
     def save(self, state: TrainState, progress: dict[str, Any], wait: bool = False) -> None:
-        """Starts saving `state` with `progress` (iteration, env steps, metrics offset) and the
-        run record; returns while orbax writes in the background unless `wait`."""
+        """Saves `state` with `progress` (iteration, env steps, metrics offset) and the run
+        record (synchronously; `wait` is kept for callers written for asynchronous saves).
+
+        Raises:
+          CheckpointError: the write failed (its temporary directory removed).
+        """
         import orbax.checkpoint as ocp
 
         step = int(state.iteration)

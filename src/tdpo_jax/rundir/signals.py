@@ -61,6 +61,7 @@ class StopOnSignals:
         name = signal.Signals(signum).name
         self.count += 1
         if self.count == 1:
+            _STOPPING[0] = True
             self.requested = name
             _say(f"{name}: stopping; {self.what}")
         elif self.count == 2:
@@ -79,6 +80,35 @@ class StopOnSignals:
         for signum, handler in self._previous.items():
             signal.signal(signum, handler)
         self._previous = {}
+
+
+_STOPPING = [False]  # a stop request is being served in this process (see command_handlers)
+
+
+def command_handlers() -> Any:
+    """Installs a command's own SIGINT / SIGTERM handlers (in the main thread) and returns the
+    previous ones: until a stop is served, SIGINT raises KeyboardInterrupt and SIGTERM exits 143
+    as by default; once one is (`StopOnSignals`), further signals only say that the stop is under
+    way, so a late second Ctrl-C, after the save, cannot break the exit with a traceback."""
+    _STOPPING[0] = False
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+
+    def handle(signum: int, frame: FrameType | None) -> None:
+        name = signal.Signals(signum).name
+        if _STOPPING[0]:
+            _say(f"{name}: already stopping")
+            return
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise SystemExit(EXIT_STATUS[name])
+
+    return {signum: signal.signal(signum, handle) for signum in _SIGNALS.values()}
+
+
+def restore_handlers(previous: dict[int, Any]) -> None:
+    for signum, handler in previous.items():
+        signal.signal(signum, handler)
 
 
 def _say(line: str) -> None:
