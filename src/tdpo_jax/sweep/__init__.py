@@ -133,15 +133,15 @@ def run_sweep(
 
 
 def _run_lanes(train: Any, mesh: Any, keys: jax.Array, hparams: HParams) -> Any:
-    """`sharding.run_lanes` of the vmapped `train`, with each lane's index as its third
-    argument (-1 on the padding copies, which stay quiet): the progress reports name their lane,
-    so a sweep that is stopped keeps every lane's curve so far."""
-    lanes = len(keys)
-    size = sharding.padded_size(lanes, mesh.size)
-    padded = sharding.pad_lanes((keys, hparams), size)
-    ids = jnp.where(jnp.arange(size) < lanes, jnp.arange(size), -1)
-    outputs = sharding.shard_lanes(jax.vmap(train), mesh)(*padded, ids)
-    return sharding.drop_padding(outputs, lanes)
+    """`sharding.run_lanes` of the vmapped `train`, each lane's index (-1 on the padding copies,
+    which stay quiet) as its third argument: the progress reports name their lane, so a sweep
+    that is stopped keeps every lane's curve so far."""
+
+    def lane(key: jax.Array, hparams: HParams, index: jax.Array, real: jax.Array) -> Any:
+        return train(key, hparams, jnp.where(real, index, -1))
+
+    ids = jnp.arange(len(keys))
+    return sharding.run_lanes(jax.vmap(lane), mesh, keys, hparams, ids, mark_padding=True)
 
 
 def format_table(result: dict[str, Any]) -> str:
