@@ -2,7 +2,7 @@
 
 `TDPOConfig` holds shapes and loop lengths; `HParams` holds the floats, which are pytree leaves so
 that `jax.vmap` can sweep them together with seeds in one compile. Defaults are the reference's
-(REFERENCE_TDPO.md §1); `for_env` applies an environment's own `tdpo_defaults`.
+(docs/algorithm.md#defaults); `for_env` applies an environment's own `tdpo_defaults`.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import numpy as np
 from tdpo_jax.fields import check_dataclass, check_ranges, check_value
 
 PerturbationMode = Literal["reference", "coverage"]
+RolloutMethod = Literal["scan", "kernel"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,7 +32,7 @@ class TDPOConfig:
     """T, rollout length in env steps (reference: steps_per_iteration_per_process = 2·horizon_)."""
     num_pairs: int = 252
     """N, DeVine (base, perturbed) pairs per iteration. The reference's 252 rows hold 126 distinct
-    pairs (REFERENCE_TDPO.md §3.3); here all N are independent."""
+    pairs (docs/reference.md#behaviours-to-know); here all N are independent."""
     window: int = 10
     """L, steps the constant perturbation offset is held (reference: d1)."""
     branches_per_base: int = 1
@@ -63,6 +64,13 @@ class TDPOConfig:
     """γ of the logged normalised payoff: the env's own metric when it trains with another γ
     (e.g. the stand-up pendulums train at 0.95 and are scored at 0.99). None: `discount`. Not a
     training setting; static because it is the env's constant."""
+    rollout: RolloutMethod = "scan"
+    """How the DeVine and line-search rollouts run: 'scan', a vmapped `lax.scan` over time (any
+    Brax env, any device); 'kernel', one Pallas kernel that keeps all T steps on the device
+    (`rollout_kernel`: envs with a lane model, i.e. the leg with fused physics and the pendulum
+    family; Triton on a GPU, interpreted through XLA on a CPU, where it is no faster)."""
+    rollout_block: int = 32
+    """Lanes per program of the rollout kernel (a power of 2, ≥ 16); rollout='kernel' only."""
     lane_devices: int = 1
     """Local devices one run's DeVine and line-search rollouts are split over
     (`sharding.vmap_lanes`; 1: one device). The reductions stay exact sums, added in another
@@ -172,7 +180,14 @@ def validate_config(config: TDPOConfig) -> None:
         ),
         "line_search_num_coefs": (lambda v: v >= 2, "≥ 2 (the smallest set is {1, 0})"),
         "line_search_states": (lambda v: v >= 1, "≥ 1"),
-        "lane_devices": (lambda v: v >= 1, "≥ 1 local devices"),
+        "rollout_block": (
+            lambda v: v >= 16 and v & (v - 1) == 0,
+            "a power of 2 ≥ 16 (lanes per program of the rollout kernel)",
+        ),
+        "lane_devices": (
+            lambda v: v >= 1 and (v == 1 or config.rollout == "scan"),
+            "≥ 1 local devices, and 1 with rollout='kernel' (its lanes are not split yet)",
+        ),
     }
     check_ranges(config, ranges)
 

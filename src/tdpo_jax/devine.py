@@ -1,4 +1,5 @@
-"""DeVine sampling: paired (base, perturbed) rollouts as one vmapped batch (REFERENCE_TDPO.md §3).
+"""DeVine sampling: paired (base, perturbed) rollouts as one vmapped batch
+(docs/algorithm.md#devine-sampling).
 
 Each pair shares a reset key, so both rollouts start from the same initial state. The perturbed
 rollout adds a constant offset to the action on a window of L steps from the branch time t_i; the
@@ -14,7 +15,7 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import Env
 
-from tdpo_jax import sharding
+from tdpo_jax import rollout_kernel, sharding
 from tdpo_jax.config import HParams, TDPOConfig
 from tdpo_jax.policy import Params
 from tdpo_jax.rollout import rollout
@@ -108,7 +109,18 @@ def sample(
             payoff_discount=config.payoff_discount,
         )
 
-    lanes = sharding.vmap_lanes(run, config.lane_devices)
+    if config.rollout == "kernel":
+        lanes = rollout_kernel.lane_rollout_fn(
+            env,
+            params,
+            horizon=config.horizon,
+            discount=hparams.discount,
+            window=window,
+            payoff_discount=config.payoff_discount,
+            block=config.rollout_block,
+        )
+    else:
+        lanes = sharding.vmap_lanes(run, config.lane_devices)
     return _paired_batch(lanes, base_keys, times, offsets, weights, config.branches_per_base)
 
 

@@ -246,7 +246,6 @@ CASES = [
     ),
     ("compare", ["--env", "brax:nosuch", *COMPARE[2:]], "unknown Brax task 'brax:nosuch'"),
     ("compare", [*COMPARE, "--horizon", "100000"], "invalid --horizon=100000"),
-    ("compare", [*COMPARE, "--methods", "tdpo", "--env-steps", "10"], "less than one TDPO"),
     ("hpo", [*HPO, "--set", "horizon=500"], "pendulum's episodes are 200 steps long"),
     ("hpo", [*HPO, "--eval-seed", "-1"], "invalid eval_seed=-1"),
     ("hpo", [*HPO, "--set", "num_pairs=4", "--set", "num_pairs=8"], "sets 'num_pairs' more"),

@@ -110,3 +110,12 @@ def set_writable(path, writable):
     for p in [path, *path.rglob("*")]:
         mode = p.stat().st_mode
         p.chmod(mode | 0o200 if writable else mode & ~0o222)
+
+
+def start_module(module, *args, cwd=None, env=None):
+    """Starts `python -m module *args` without waiting for it (its output discarded), e.g. to
+    kill it midway; returns the Popen."""
+    return subprocess.Popen(
+        [sys.executable, "-m", module, *args],
+        cwd=cwd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip

@@ -1,11 +1,11 @@
 """The leg's physics as straight-line per-lane JAX arithmetic (`LegConfig.physics="fused"`).
 
-Why our own physics: MJX is general (any MJCF), so one step of this 3-DOF model is hundreds of
-small kernels (kinematic tree scans, [11 × 3] products, a Cholesky, a solver loop whose predicate
-the GPU reads back every iteration) and costs ~0.9 ms on an H100 however few lanes run: the
-8000-step leg is latency-bound (PERFORMANCE.md). Nothing maintained computes MuJoCo's
-soft-contact step for a fixed planar chain at kernel-launch latency, so this module writes that
-one model out by hand as scalar arithmetic per lane, which XLA fuses into few kernels.
+Why our own physics: MJX is general (any MJCF), so one step of this 3-DOF model is hundreds of small
+kernels (kinematic tree scans, [11 × 3] products, a Cholesky, a solver loop whose predicate the GPU
+reads back every iteration) and costs ~0.9 ms on an H100 however few lanes run: the 8000-step leg is
+latency-bound (docs/performance.md#what-bounds-an-iteration). Nothing maintained computes MuJoCo's
+soft-contact step for a fixed planar chain at kernel-launch latency, so this module writes that one
+model out by hand as scalar arithmetic per lane, which XLA fuses into few kernels.
 
 It is MJX's step for this model, term by term (the oracle: mujoco/mjx/_src/smooth.py,
 constraint.py, solver.py, forward.py, collision_primitive.py; tests/envs/leg/test_leg_fused.py
@@ -13,7 +13,8 @@ checks it per step against MJX with a converged solver, and along trajectories a
 engine):
 * kinematics of the slider-hip-knee chain in the x-z plane (both hinge axes are −y; qpos is
   (hip height, θ_hip, θ_knee): the thigh points at angle θ_hip, the shank at θ_hip + θ_knee);
-* the joint-space mass matrix: the links' centres of mass lie on their joint axes (§6.1), so
+* the joint-space mass matrix: the links' centres of mass lie on their joint axes
+  (docs/leg.md#model), so
   M = [[m_total, m_s·l₁·cos θ_h, 0], [·, I_t + I_s + m_s·l₁² + a_h, I_s], [·, ·, I_s + a_k]];
   the bias force is gravity plus one Coriolis term, −m_s·l₁·sin θ_h·θ̇_h² on the slider;
 * passive joint damping, the two motors (gear 1), qacc_smooth = M⁻¹·qfrc_smooth;
@@ -126,7 +127,7 @@ def _contact_rows(fm: FusedModel, kin: Kinematics, qvel: tuple) -> tuple[list[Ro
             aref = jnp.where(active, -damping * dot3(j, qvel) - stiffness * imp * dist, 0.0)
             rows.append(Row(j, aref, weight * d, 0.0))
         dists.append(dist)
-    return rows, jnp.stack(dists)
+    return rows, tuple(dists)
 
 
 def _friction_rows(fm: FusedModel, qvel: tuple) -> list[Row]:
@@ -160,8 +161,8 @@ class Forward(NamedTuple):
     mass: tuple  # M, upper storage
     qfrc: tuple  # qfrc_smooth + qfrc_constraint
     kinematics: Kinematics
-    contact_dist: jax.Array  # [2]
-    contact_force_z: jax.Array  # [2]
+    contact_dist: tuple  # (knee end, foot end)
+    contact_force_z: tuple  # (knee end, foot end)
 
 
 def forward(
@@ -189,27 +190,49 @@ def forward(
     # every contact row's force lies along the normal (world z): the pyramid's normal force is
     # the sum of its edges' (support.contact_force, _decode_pyramid)
     edges = forces[len(rows) - len(contact_rows) :]
-    force_z = jnp.stack([edges[0] + edges[1] + edges[2], edges[3] + edges[4] + edges[5]])
+    force_z = (edges[0] + edges[1] + edges[2], edges[3] + edges[4] + edges[5])
     return Forward(qacc, mass, qfrc, kin, dists, force_z)
+
+
+class LaneStep(NamedTuple):
+    """One step on lanes: the new state and what the forward pass at the old one derived."""
+
+    qpos: tuple  # (hip height, θ_hip, θ_knee) of s_{k+1}
+    qvel: tuple
+    qacc: tuple  # the solve's acceleration at s_k
+    kinematics: Kinematics  # of s_k
+    contact_dist: tuple  # of s_k
+    contact_force_z: tuple  # of the solve at s_k
+
+
+def step_lanes(fm: FusedModel, qpos: tuple, qvel: tuple, qacc: tuple, ctrl: tuple,
+               iterations: int, loop: str = "unrolled") -> LaneStep:  # fmt: skip
+    """mj_step on scalars or [B] lanes (3-tuples): the forward pass at (qpos, qvel), then Euler
+    with implicit joint damping. `step` is this on arrays; the rollout kernel calls it on lanes."""
+    f = forward(fm, qpos, qvel, ctrl, qacc, iterations, loop)
+    h = fm.timestep
+    m00, m01, m02, m11, m12, m22 = f.mass
+    damped = (m00 + h * fm.damping[0], m01, m02, m11 + h * fm.damping[1], m12,
+              m22 + h * fm.damping[2])  # fmt: skip
+    accel = cholesky_solve(damped, f.qfrc)
+    new_qvel = tuple(v + h * a for v, a in zip(qvel, accel, strict=True))
+    new_qpos = tuple(q + h * v for q, v in zip(qpos, new_qvel, strict=True))
+    return LaneStep(new_qpos, new_qvel, f.qacc, f.kinematics, f.contact_dist, f.contact_force_z)
 
 
 def step(fm: FusedModel, data: FusedData, ctrl: jax.Array, iterations: int,
          loop: str = "unrolled") -> FusedData:  # fmt: skip
     """mj_step: the forward pass at data's state, then Euler with implicit joint damping."""
-    f = forward(fm, data.qpos, data.qvel, ctrl, data.qacc, iterations, loop)
-    h = fm.timestep
-    m00, m01, m02, m11, m12, m22 = f.mass
-    damped = (m00 + h * fm.damping[0], m01, m02, m11 + h * fm.damping[1], m12,
-              m22 + h * fm.damping[2])  # fmt: skip
-    qvel = data.qvel + h * jnp.stack(cholesky_solve(damped, f.qfrc))
+    s = step_lanes(fm, tuple(data.qpos), tuple(data.qvel), tuple(data.qacc), tuple(ctrl),
+                   iterations, loop)  # fmt: skip
     return FusedData(
-        qpos=data.qpos + h * qvel,
-        qvel=qvel,
-        qacc=jnp.stack(f.qacc),
-        site_xz=f.kinematics.site_xz(),
-        contact_dist=f.contact_dist,
-        contact_force_z=f.contact_force_z,
-        time=data.time + h,
+        qpos=jnp.stack(s.qpos),
+        qvel=jnp.stack(s.qvel),
+        qacc=jnp.stack(s.qacc),
+        site_xz=s.kinematics.site_xz(),
+        contact_dist=jnp.stack(s.contact_dist),
+        contact_force_z=jnp.stack(s.contact_force_z),
+        time=data.time + fm.timestep,
     )
 
 
@@ -219,15 +242,20 @@ def init_data(fm: FusedModel, qpos: jax.Array, qvel: jax.Array, iterations: int,
     does with `mjx.forward` on fresh data)."""
     zeros = jnp.zeros_like(qpos)
     f = forward(fm, qpos, qvel, zeros[:2], zeros, iterations, loop)
-    return FusedData(qpos, qvel, jnp.stack(f.qacc), f.kinematics.site_xz(), f.contact_dist,
-                     f.contact_force_z, jnp.zeros((), qpos.dtype))  # fmt: skip
+    return FusedData(qpos, qvel, jnp.stack(f.qacc), f.kinematics.site_xz(),
+                     jnp.stack(f.contact_dist), jnp.stack(f.contact_force_z),
+                     jnp.zeros((), qpos.dtype))  # fmt: skip
 
 
 def refresh_positions(fm: FusedModel, data: FusedData) -> FusedData:
     """Kinematics and contact distances of data's qpos; forces unchanged (mj_step1 after a step)."""
     kin = kinematics(fm, data.qpos)
-    dists = jnp.stack([end_z - fm.capsule_radius for _, end_z in kin.ends])
-    return data._replace(site_xz=kin.site_xz(), contact_dist=dists)
+    return data._replace(site_xz=kin.site_xz(), contact_dist=jnp.stack(end_distances(fm, kin)))
+
+
+def end_distances(fm: FusedModel, kin: Kinematics) -> tuple:
+    """Signed heights above the ground of the capsule's (knee end, foot end)."""
+    return tuple(end_z - fm.capsule_radius for _, end_z in kin.ends)
 
 
 def resolve_loop(loop: str) -> str:

@@ -43,7 +43,8 @@ class CompareArgs:
     seeds: int = 8
     """Seeds 0..S−1 per method."""
     env_steps: int = 1_000_000
-    """Env-step budget per seed (TDPO: whole iterations within it)."""
+    """Env-step budget per seed (TDPO: rounded up to whole iterations, as train's
+    --num-timesteps)."""
     out: Path = Path("runs/compare")
     """Output directory."""
     num_evals: int = 10
@@ -55,7 +56,8 @@ class CompareArgs:
     horizon: int | None = None
     """Score horizon T (default: the env's)."""
     discount: float | None = None
-    """Score discount γ (default: the env config's Table 3 γ, else its TDPO default)."""
+    """Score discount γ (default: the env's payoff metric, `tdpo_jax.scoring.env_metric`: its
+    tdpo_defaults' payoff_discount, e.g. Table 3's γ, else discount)."""
     option: tuple[str, ...] = ()
     """Method settings as METHOD.KEY=VALUE, e.g. ppo.reward_scaling=0.001 tdpo.discount=0.95 (a
     repeated --option adds to the earlier ones; names and values are checked before training)."""
@@ -141,9 +143,9 @@ def check_args(args: CompareArgs) -> tuple[list[str], dict[str, dict], Any, Any]
     Returns:
       (methods, their options, the env, the scoring spec).
     """
-    from tdpo_jax.baselines.scoring import scoring_spec
     from tdpo_jax.config import check_horizon
     from tdpo_jax.fields import check_seed
+    from tdpo_jax.scoring import scoring_for
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     for method in methods:
@@ -160,8 +162,9 @@ def check_args(args: CompareArgs) -> tuple[list[str], dict[str, dict], Any, Any]
         raise ValueError(f"invalid --discount {args.discount}; valid: 0 < discount ≤ 1")
     options = parse_method_options(args.option, methods)
     env = make_env(args.env, args.env_option)
-    overrides = {k: v for k, v in (("horizon", args.horizon), ("discount", args.discount)) if v}
-    spec = scoring_spec(env, args.episodes, args.eval_seed, **overrides)
+    spec = scoring_for(
+        env, args.episodes, args.eval_seed, args.horizon, args.discount, env_name=args.env
+    )
     check_horizon(env, spec.horizon, args.env, "--horizon")
     for method in methods:
         method_table.check_method_options(method, options[method])
@@ -171,10 +174,10 @@ def check_args(args: CompareArgs) -> tuple[list[str], dict[str, dict], Any, Any]
 
 
 def _check_tdpo(env: Any, args: CompareArgs, spec: Any, options: dict[str, Any]) -> None:
-    """TDPO's settings on this env, and a budget of at least one of its iterations."""
+    """TDPO's settings on this env and its budget (rounded up to whole iterations, as
+    `train_tdpo` rounds it: `iterations_for_budget`)."""
     from tdpo_jax.config import check_horizon, for_env
-    from tdpo_jax.iteration import steps_per_iteration
-    from tdpo_jax.train.program import check_iteration_steps
+    from tdpo_jax.train.program import check_iteration_steps, iterations_for_budget
 
     settings = dict(options)
     if not hasattr(env, "tdpo_defaults"):  # as train_tdpo: the scoring horizon and discount
@@ -183,14 +186,9 @@ def _check_tdpo(env: Any, args: CompareArgs, spec: Any, options: dict[str, Any])
         config, _ = for_env(env, **settings)
         check_horizon(env, config.horizon, args.env)
         check_iteration_steps(env, config)
+        iterations_for_budget(env, config, args.env_steps)
     except ValueError as error:
         raise ValueError(f"--option tdpo…: {error}") from None
-    per_iteration = steps_per_iteration(config, env.action_size)
-    if args.env_steps < per_iteration:
-        raise ValueError(
-            f"--env-steps {args.env_steps} is less than one TDPO iteration ({per_iteration} "
-            "steps); valid: at least that many"
-        )
 
 
 def plottable(records: list[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -6,11 +6,15 @@ Files under `SearchSettings.out_dir`, rewritten after every batch:
                         "env_options", "seed", "config", "hparams", "x64"): `train --config` input
     best_trial.json     the best trial, the search settings and the equivalent train command
     hpo_progress.png    objective per trial and the best so far
+
+Each file is replaced whole (`files.write_atomic`): workers that share a study and an out_dir
+rewrite them in turn, and a reader never sees half a file.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import shlex
 from pathlib import Path
@@ -28,9 +32,12 @@ if TYPE_CHECKING:
 
 
 def trial_rows(study: optuna.Study) -> list[dict[str, Any]]:
-    """One JSON-ready dict per trial, in trial order."""
+    """One JSON-ready dict per trial, in trial order; the empty surplus asks of workers that
+    asked at the same moment (`hpo.claim_trials`) left out."""
     rows = []
     for trial in study.get_trials(deepcopy=False):
+        if trial.user_attrs.get("surplus"):
+            continue
         rows.append(
             {
                 "number": trial.number,
@@ -170,5 +177,7 @@ def plot_progress(rows: list[dict[str, Any]], path: Path, title: str) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    image = io.BytesIO()
+    fig.savefig(image, format="png", dpi=110)
+    write_atomic(path, image.getvalue())
     plt.close(fig)
