@@ -41,6 +41,8 @@ def free_port():
          r"is not an address of this machine, but process 0 runs the coordinator"),
         (["--init-timeout", "0", "--num-processes", "2", "--process-id", "0"],
          r"--init-timeout 0 must be ≥ 1"),
+        (["--num-processes", "2", "--process-id", "0", "--process-id", "1"],
+         r"--process-id is given more than once"),
     ],
 )  # fmt: skip
 def test_bad_group_flags_are_refused_before_connecting(main, flags, message, capsys):

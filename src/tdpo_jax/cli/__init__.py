@@ -121,24 +121,32 @@ def parse_args(cls: type, argv: list[str] | None, prog: str, description: str | 
         exit_with_error(f"{_one_line(captured.getvalue())} (`{prog} --help` lists the options)")
 
 
-def _flag_table(cls: type) -> dict[str, tuple[str, str]]:
-    """'--flag' → (field name, kind) for every flag of a flat dataclass: kind 'many' (a tuple
-    field, several values), 'switch' (a bool: --name / --no-name) or 'one'."""
+def _flag_table(cls: type, prefix: str = "") -> dict[str, tuple[str, str]]:
+    """'--flag' → (field name, kind) for every flag of a dataclass: kind 'many' (a tuple field,
+    several values), 'switch' (a bool: --name / --no-name) or 'one'. A nested dataclass field
+    (e.g. the group flags of `cli.processes`) adds its own fields' flags, under `FIELD.` unless
+    it is marked `tyro.conf.OmitArgPrefixes`."""
+    import tyro
+
     hints = typing.get_type_hints(cls, include_extras=True)
     table: dict[str, tuple[str, str]] = {}
     for field in dataclasses.fields(cls):
-        hint, aliases = hints[field.name], []
+        hint, aliases, extras = hints[field.name], [], []
         if typing.get_origin(hint) is typing.Annotated:
             hint, *extras = typing.get_args(hint)
             aliases = [a for e in extras for a in (getattr(e, "aliases", None) or ())]
         if typing.get_origin(hint) in (typing.Union, types.UnionType):
             hint = next(a for a in typing.get_args(hint) if a is not type(None))
+        if dataclasses.is_dataclass(hint):
+            omit = any(e is tyro.conf.OmitArgPrefixes for e in extras)
+            table.update(_flag_table(hint, "" if omit else f"{prefix}{field.name}."))
+            continue
         kind = "many" if typing.get_origin(hint) is tuple else "switch" if hint is bool else "one"
         names = [field.name.replace("_", "-"), field.name]
         if kind == "switch":
             names += [f"no-{field.name.replace('_', '-')}", f"no_{field.name}"]
-        for name in [*(f"--{n}" for n in names), *aliases]:
-            table[name] = (field.name, kind)
+        for name in [*(f"--{prefix}{n}" for n in names), *aliases]:
+            table[name] = (f"{prefix}{field.name}", kind)
     return table
 
 
