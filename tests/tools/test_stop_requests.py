@@ -29,7 +29,8 @@ def stop(child, signum, after):
 @pytest.mark.slow
 def test_a_stopped_sweep_keeps_every_lanes_curve_so_far(tmp_path, child_env):
     args = ["--env", "pendulum", *SMALL, "--seeds", "2", "--grid", "cg_damping=0.01,0.1",
-            "--iterations", "1000000", "--progress-every", "5", "--json", "sweep.json"]  # fmt: skip
+            "--iterations", "1000000", "--progress-every", "5", "--json", "sweep.json",
+            "--out-dir", "out"]  # fmt: skip
     child = Child(args, tmp_path, child_env, module="tdpo_jax.sweep")
     code, out, waited = stop(child, signal.SIGINT, lambda: child.said("it     10 |"))
     assert code == 128 + signal.SIGINT, out
@@ -42,6 +43,13 @@ def test_a_stopped_sweep_keeps_every_lanes_curve_so_far(tmp_path, child_env):
     assert {(p["seed"], p["cg_damping"]) for p in partial["points"]} == {
         (s, d) for s in (0, 1) for d in (0.01, 0.1)
     }
+    # --out-dir keeps the same: sweep.json as --json, and every lane's file marked interrupted
+    assert json.loads((tmp_path / "out" / "sweep.json").read_text()) == partial
+    lanes = tmp_path / "out" / "lanes"
+    for point in partial["points"]:
+        lane = json.loads((lanes / f"lane-{point['lane']:04d}.json").read_text())
+        assert lane["interrupted"] == "SIGINT" and lane["process"] == 0
+        assert lane["payoffs"] == point["payoffs"] and lane["seed"] == point["seed"]
 
 
 @pytest.mark.slow
@@ -64,3 +72,4 @@ def test_a_stopped_search_and_comparison_exit_at_once(tmp_path, child_env):
     assert code == 128 + signal.SIGINT, out
     assert waited < 15 and "Traceback" not in out
     assert "stopped by SIGINT: no run finished" in out
+

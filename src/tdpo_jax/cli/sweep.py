@@ -15,6 +15,7 @@ from pathlib import Path
 
 from tdpo_jax.cli import enable_x64, parse_args, parse_env_options, run_or_exit
 from tdpo_jax.cli.processes import GroupFlags, ProcessArgs, join, run_in_group, shared_settings
+from tdpo_jax.files import write_atomic
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,7 +93,6 @@ def _sweep(args: SweepArgs, grid: dict[str, list[float]]) -> None:
 
     from tdpo_jax import envs, processes, sharding
     from tdpo_jax.config import check_horizon, for_env
-    from tdpo_jax.files import write_atomic
     from tdpo_jax.rundir.directory import check_output_dir, check_output_file
     from tdpo_jax.rundir.signals import run_stoppable
     from tdpo_jax.sweep import format_table, grid_points, run_sweep, write_lane_files
@@ -126,9 +126,15 @@ def _sweep(args: SweepArgs, grid: dict[str, list[float]]) -> None:
     def on_stop(reason: str) -> None:
         partial = (progress or LaneProgress([], [], prefix)).partial(args.iterations, reason)
         print(format_partial(partial))
-        if args.json is not None and leader:
-            write_atomic(args.json, json.dumps(partial))
-            print(f"the curves so far are in {args.json}")
+        kept = []
+        if args.out_dir is not None:  # each process its own lanes, as a finished sweep
+            kept.append(str(write_partial_lane_files(partial, args.out_dir)))
+        for path in (args.json, args.out_dir and args.out_dir / "sweep.json"):
+            if path is not None and leader:
+                write_atomic(path, json.dumps(partial))
+                kept.append(str(path))
+        if kept:
+            print(f"the curves so far are in {' and '.join(kept)}")
 
     result = run_stoppable(sweep, on_stop, "keeping the curves so far")
     if args.out_dir is not None:
@@ -196,10 +202,26 @@ class LaneProgress:
         points = []
         for lane in self.here:
             point, curve = self.points[lane], sorted(self.curves[lane])
-            points.append({**point, "reported_iterations": [i for i, _ in curve],
+            points.append({"lane": lane, **point, "reported_iterations": [i for i, _ in curve],
                            "payoffs": [_finite(p) for _, p in curve]})  # fmt: skip
         return {"interrupted": reason, "iterations": iterations, "lanes": self.lanes,
                 "points": points}  # fmt: skip
+
+
+def write_partial_lane_files(partial: dict, out_dir: Path) -> Path:
+    """A stopped sweep's `lanes/lane-NNNN.json` for the lanes of this process: each lane's point
+    and its curve so far (`reported_iterations`, `payoffs`), marked `"interrupted"`; a sweep run
+    again rewrites them whole. Returns the folder."""
+    import jax
+
+    folder = out_dir / "lanes"
+    folder.mkdir(parents=True, exist_ok=True)
+    for point in partial["points"]:
+        record = {"lane": point["lane"], "process": jax.process_index(),
+                  "interrupted": partial["interrupted"], "iterations": partial["iterations"],
+                  **{k: v for k, v in point.items() if k != "lane"}}  # fmt: skip
+        write_atomic(folder / f"lane-{point['lane']:04d}.json", json.dumps(record))
+    return folder
 
 
 def _finite(value: float) -> float | None:
@@ -213,7 +235,7 @@ def format_partial(partial: dict) -> str:
         settings = ", ".join(
             f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
             for k, v in point.items()
-            if k not in ("reported_iterations", "payoffs")
+            if k not in ("lane", "reported_iterations", "payoffs")
         )
         if point["reported_iterations"]:
             last, payoff = point["reported_iterations"][-1], point["payoffs"][-1]
