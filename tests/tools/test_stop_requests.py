@@ -73,3 +73,36 @@ def test_a_stopped_search_and_comparison_exit_at_once(tmp_path, child_env):
     assert waited < 15 and "Traceback" not in out
     assert "stopped by SIGINT: no run finished" in out
 
+
+@pytest.mark.slow
+def test_a_stopped_group_of_processes_keeps_each_process_lanes(tmp_path, child_env):
+    """SIGTERM to both processes of a 2-process sweep (as `scancel` sends it to every task): each
+    exits 143 within seconds and writes its own lanes' curves so far."""
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("localhost", 0))
+        port = probe.getsockname()[1]
+    args = ["--env", "pendulum", *SMALL, "--seeds", "2", "--grid", "cg_damping=0.01,0.1",
+            "--iterations", "1000000", "--progress-every", "5", "--out-dir", "out",
+            "--coordinator", f"localhost:{port}", "--num-processes", "2"]  # fmt: skip
+    group = [Child([*args, "--process-id", str(i)], tmp_path, child_env, module="tdpo_jax.sweep")
+             for i in range(2)]  # fmt: skip
+    for i, child in enumerate(group):
+        assert wait_for(lambda c=child, i=i: c.said(f"process {i}: it     10 |"), timeout=300), (
+            "".join(child.lines)
+        )
+    sent = time.monotonic()
+    for child in group:
+        child.proc.send_signal(signal.SIGTERM)
+    for i, child in enumerate(group):
+        code, out = child.finish(timeout=60)
+        assert code == 128 + signal.SIGTERM, out
+        assert "Traceback" not in out and "stopped by SIGTERM" in out
+        for lane in (2 * i, 2 * i + 1):  # 4 lanes, blocks of 2 per process
+            record = json.loads((tmp_path / "out" / "lanes" / f"lane-{lane:04d}.json").read_text())
+            assert record["process"] == i and record["interrupted"] == "SIGTERM"
+            assert record["reported_iterations"][:2] == [5, 10]
+    assert time.monotonic() - sent < 30
+    partial = json.loads((tmp_path / "out" / "sweep.json").read_text())
+    assert [p["lane"] for p in partial["points"]] == [0, 1]  # process 0 writes its own lanes

@@ -86,17 +86,24 @@ def shared_settings(args: Any, leave_out: tuple[str, ...] = ()) -> dict[str, Any
 def run_in_group(fn: Callable[[], Any]) -> Any:
     """`run_or_exit(fn)`; in a group of processes every way out but a normal return prints one
     `error:` line and ends this process at once (see the module docstring): a user error exits
-    2, a collective that failed because another process is gone 1, Ctrl-C 130."""
+    2 (or its own `exit_status`, as `run_or_exit`: 3, 4), a collective that failed because
+    another process is gone 1, Ctrl-C 130; a stop request served by `run_stoppable` (which said
+    what it kept) exits with its signal's status, 130 / 143."""
     from tdpo_jax import processes
 
     if not processes.joined():
         return run_or_exit(fn)
     import jax
 
+    from tdpo_jax.rundir.signals import StopRequested, command_handlers, restore_handlers
+
+    previous = command_handlers()  # as run_or_exit: SIGTERM exits 143, a late one is only said
     try:
         return fn()
     except SystemExit as stop:  # a message was printed already
         _flush_and_end(stop.code if isinstance(stop.code, int) else 1)
+    except StopRequested as stop:
+        _flush_and_end(stop.exit_status)
     except KeyboardInterrupt:
         _say("interrupted; the other processes of the group stop as well")
         _flush_and_end(130)
@@ -109,7 +116,9 @@ def run_in_group(fn: Callable[[], Any]) -> Any:
             )
             _flush_and_end(1)
         _say(line if isinstance(error, USER_ERRORS) else f"{type(error).__name__}: {line}")
-        _flush_and_end(2 if isinstance(error, USER_ERRORS) else 1)
+        _flush_and_end(getattr(error, "exit_status", 2) if isinstance(error, USER_ERRORS) else 1)
+    finally:
+        restore_handlers(previous)
 
 
 def _peer_gone(error: Exception) -> bool:
