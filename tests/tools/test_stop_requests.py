@@ -57,10 +57,20 @@ def test_a_stopped_search_and_comparison_exit_at_once(tmp_path, child_env):
     hpo = ["--env", "pendulum", *SMALL, "--trials", "4", "--batch", "2", "--seeds", "1",
            "--iterations", "1000000", "--out-dir", "o", "--storage", "sqlite:///s.db"]  # fmt: skip
     child = Child(hpo, tmp_path, child_env, module="tdpo_jax.hpo")
-    code, out, waited = stop(child, signal.SIGTERM, lambda: child.said("searching"))
+    assert wait_for(lambda: child.said("searching"), timeout=300), "".join(child.lines)
+    time.sleep(2)  # the first batch is claimed at once, then compiles and trains (for hours)
+    code, out, waited = stop(child, signal.SIGTERM, lambda: True)
     assert code == 128 + signal.SIGTERM, out
     assert waited < 15 and "Traceback" not in out
     assert "stopped by SIGTERM" in out and "run the same command again" in out
+    # the batch that was training is re-queued on the way out, not left running until its
+    # heartbeat goes stale: the same command, run again at once, asks trials 0 and 1 again
+    import optuna
+
+    study = optuna.load_study(study_name="tdpo-pendulum", storage=f"sqlite:///{tmp_path}/s.db")
+    states = {t.number: t.state.name for t in study.get_trials()}
+    assert states == {0: "FAIL", 1: "FAIL", 2: "WAITING", 3: "WAITING"}, (states, out)
+    assert "trials cut short, 0, 1, are asked again" in out
 
     compare = ["--env", "pendulum", "--methods", "tdpo", "--seeds", "1", "--out", "cmp",
                "--env-steps", "1000000000", "--num-evals", "2", "--episodes", "2",

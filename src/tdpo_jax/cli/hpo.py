@@ -138,7 +138,7 @@ def _run(args: HpoArgs, settings) -> None:
 
     from tdpo_jax import envs, processes
     from tdpo_jax.config import check_horizon, for_env
-    from tdpo_jax.hpo import run_search
+    from tdpo_jax.hpo import InFlight, run_search
     from tdpo_jax.hpo.storage import open_storage
     from tdpo_jax.rundir.directory import check_output_dir
     from tdpo_jax.rundir.signals import run_stoppable
@@ -174,11 +174,18 @@ def _run(args: HpoArgs, settings) -> None:
     )
 
     study_name = _study_name(args)
+    in_flight = InFlight()
 
     def on_stop(reason: str) -> None:
         where = f"study {study_name!r} in {args.storage}" if args.storage else "the study"
+        try:  # the batch that trains: asked again by the next run at once
+            cut = in_flight.requeue() if args.storage else []
+        except Exception:  # noqa: BLE001 - the storage failed: they go stale, as a kill's do
+            cut = []
         again = (
-            "run the same command again to continue it (the trials cut short are asked again)"
+            "run the same command again to continue it (the trials cut short"
+            + (f", {', '.join(map(str, cut))}," if cut else "")
+            + " are asked again)"
             if args.storage
             else "it was in memory (no --storage), so it cannot be continued"
         )
@@ -188,7 +195,10 @@ def _run(args: HpoArgs, settings) -> None:
             flush=True,
         )
 
-    run_stoppable(
-        lambda: run_search(env, settings, storage, study_name, stale_after_s=args.stale_after),
-        on_stop,
-    )
+    def search():
+        return run_search(
+            env, settings, storage, study_name, stale_after_s=args.stale_after,
+            in_flight=in_flight,
+        )  # fmt: skip
+
+    run_stoppable(search, on_stop)

@@ -278,6 +278,28 @@ def tell(study: optuna.Study, trial: optuna.Trial, result: dict[str, Any], batch
         study.tell(trial, float(np.mean(objectives)))
 
 
+class InFlight:
+    """The trials this worker is training right now (`run_search(in_flight=...)`).
+
+    A search cut off in its own thread (Ctrl-C as KeyboardInterrupt, a lost process) re-queues
+    its batch's trials on the way out. A stop request served outside that thread
+    (`rundir.signals.run_stoppable`, which leaves without waiting for the compiled batch) calls
+    `requeue()` instead, so that the same command, run again at once, asks them again rather
+    than waiting `stale_after_s` for their heartbeat to go stale.
+    """
+
+    def __init__(self) -> None:
+        self.study: optuna.Study | None = None
+        self.numbers: set[int] = set()
+
+    def requeue(self) -> list[int]:
+        """Fails and re-enqueues the trials in flight that are still running; their numbers."""
+        if self.study is None or not self.numbers:
+            return []
+        cut = [t for t in self.study.get_trials() if t.number in self.numbers]
+        return hpo_storage.requeue(self.study, cut)
+
+
 def run_search(
     env: Env,
     settings: SearchSettings,
@@ -286,6 +308,7 @@ def run_search(
     log: Callable[[str], None] = print,
     *,
     stale_after_s: float = STALE_AFTER_S,
+    in_flight: InFlight | None = None,
 ) -> dict[str, Any]:
     """Runs batches until the study holds `settings.trials` finished trials; writes the outputs.
 
@@ -294,6 +317,8 @@ def run_search(
     those whose worker stops beating (`stale_after_s`). In a group of processes
     (`tdpo_jax.processes`) every process calls it: process 0 talks to the study and writes the
     outputs, the others train their share of each batch.
+
+    `in_flight`, if given, holds the trials of the batch that trains (process 0 only).
 
     Returns:
       `report.write_outputs`'s summary (best value, settings, command, file paths); on a
@@ -306,10 +331,13 @@ def run_search(
     lanes = Lanes(env, settings)
     if jax.process_index() != 0:
         return _follow(lanes)
-    return _lead(env, settings, dims, lanes, storage, study_name, log, stale_after_s)
+    in_flight = InFlight() if in_flight is None else in_flight
+    return _lead(env, settings, dims, lanes, storage, study_name, log, stale_after_s, in_flight)
 
 
-def _lead(env, settings, dims, lanes, storage, study_name, log, stale_after_s) -> dict[str, Any]:
+def _lead(
+    env, settings, dims, lanes, storage, study_name, log, stale_after_s, in_flight
+) -> dict[str, Any]:
     """Process 0's (or the only process's) part of `run_search`. What only process 0 does runs
     `_alone()`: the other processes of a group wait for its next message meanwhile."""
     with _alone():
@@ -333,6 +361,7 @@ def _lead(env, settings, dims, lanes, storage, study_name, log, stale_after_s) -
             if again := hpo_storage.requeue_stale(study, stale_after_s):
                 log(f"re-queued trial(s) {again}: their worker gave no sign for {stale_after_s} s")
             trials = claim_trials(study, settings.batch, settings.trials, stale_after_s)
+            in_flight.study, in_flight.numbers = study, {t.number for t in trials}
             if not trials and counted_trials(study) >= settings.trials:
                 break
         if not trials:  # the last trials are other workers': wait, take over the cut-off ones
@@ -361,6 +390,7 @@ def _lead(env, settings, dims, lanes, storage, study_name, log, stale_after_s) -
                 trial.set_user_attr("settings", json.loads(json.dumps(proposal)))
                 trial.set_user_attr("worker", worker)
                 tell(study, trial, result, batch)
+            in_flight.numbers = set()
             hpo_report.write_outputs(study, env, settings, dims, study_name)  # a cut run keeps
             log(_progress_line(study, trials, num_groups, start, lanes.compile_s - compile_before))
     _announce({"done": True})
