@@ -38,7 +38,8 @@ class HpoArgs:
     Default: discount, wasserstein_coef, trust_region_radius,
     cg_damping, init_exploration_std and explorer_lr over a factor 10 either side of the env's."""
     set: tuple[str, ...] = ()
-    """Fixed TDPO settings for every trial as NAME=VALUE (e.g. --set num_pairs=64)."""
+    """Fixed TDPO settings for every trial as NAME=VALUE (e.g. --set num_pairs=64; a repeated --set
+    adds to the earlier ones)."""
     objective: Literal["final", "best_last_k"] = "final"
     """'final': the score of the last policy; 'best_last_k': the best score of the last k."""
     last_k: int = 10
@@ -77,7 +78,8 @@ class HpoArgs:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Entry point of `python -m tdpo_jax.hpo`; exits 2 with one line on bad input."""
+    """Entry point of `python -m tdpo_jax.hpo`; exits 2 with one line on bad input, 130 / 143
+    after SIGINT / SIGTERM (the study keeps its finished trials, the outputs their last batch)."""
     args = parse_args(HpoArgs, argv, "python -m tdpo_jax.hpo", HpoArgs.__doc__)
     enable_x64(args.x64)
     import optuna
@@ -93,9 +95,12 @@ def _study_name(args: HpoArgs) -> str:
 
 
 def _settings(args: HpoArgs):
+    from tdpo_jax.fields import check_seed
     from tdpo_jax.hpo import SearchSettings
     from tdpo_jax.hpo.storage import is_journal
 
+    check_seed(args.eval_seed, "eval_seed")
+    check_seed(args.sampler_seed, "sampler_seed")
     if args.storage is not None and "://" not in args.storage and not is_journal(args.storage):
         raise ValueError(
             f"--storage {args.storage!r} is not a database URL; for SQLite: "
@@ -132,19 +137,33 @@ def _run(args: HpoArgs, settings) -> None:
     import jax
 
     from tdpo_jax import envs, processes
-    from tdpo_jax.hpo import run_search
+    from tdpo_jax.config import check_horizon, for_env
+    from tdpo_jax.hpo import InFlight, run_search
     from tdpo_jax.hpo.storage import open_storage
     from tdpo_jax.rundir.directory import check_output_dir
+    from tdpo_jax.rundir.signals import run_stoppable
     from tdpo_jax.sharding import describe_devices, lane_mesh
 
     # Only process 0 talks to the study and writes the outputs: their places may differ.
     processes.check_same(shared_settings(args, leave_out=("storage", "out_dir")), "flags")
     devices = describe_devices(lane_mesh(args.devices).devices.flat)  # a bad count: refused here
     env = envs.make(args.env, **settings.env_options)
+    config, _ = for_env(env, **settings.fixed)
+    check_horizon(env, config.horizon, args.env)
     if jax.process_index() != 0:
         print(f"tdpo_jax.hpo: process {jax.process_index()} of {jax.process_count()} trains its "
               f"share of process 0's batches")  # fmt: skip
-        done = run_search(env, settings, None, _study_name(args), stale_after_s=args.stale_after)
+
+        def on_worker_stop(reason: str) -> None:
+            print(f"stopped by {reason}: process {jax.process_index()} trains no more batches; "
+                  "the study is process 0's", flush=True)  # fmt: skip
+
+        done = run_stoppable(
+            lambda: run_search(
+                env, settings, None, _study_name(args), stale_after_s=args.stale_after
+            ),
+            on_worker_stop,
+        )
         print(f"process {done['process']}: trained {done['batches']} batch(es); search over")
         return
     storage = open_storage(args.storage)  # one that cannot be opened: refused here
@@ -153,4 +172,33 @@ def _run(args: HpoArgs, settings) -> None:
         f"tdpo_jax.hpo: {args.env} on {devices}; {args.batch} proposals × {args.seeds} seeds "
         f"per batch, {args.iterations} iterations each"
     )
-    run_search(env, settings, storage, _study_name(args), stale_after_s=args.stale_after)
+
+    study_name = _study_name(args)
+    in_flight = InFlight()
+
+    def on_stop(reason: str) -> None:
+        where = f"study {study_name!r} in {args.storage}" if args.storage else "the study"
+        try:  # the batch that trains: asked again by the next run at once
+            cut = in_flight.requeue() if args.storage else []
+        except Exception:  # noqa: BLE001 - the storage failed: they go stale, as a kill's do
+            cut = []
+        again = (
+            "run the same command again to continue it (the trials cut short"
+            + (f", {', '.join(map(str, cut))}," if cut else "")
+            + " are asked again)"
+            if args.storage
+            else "it was in memory (no --storage), so it cannot be continued"
+        )
+        print(
+            f"stopped by {reason}: {where} keeps its finished trials and {settings.out_dir} "
+            f"holds the outputs as of the last finished batch; {again}",
+            flush=True,
+        )
+
+    def search():
+        return run_search(
+            env, settings, storage, study_name, stale_after_s=args.stale_after,
+            in_flight=in_flight,
+        )  # fmt: skip
+
+    run_stoppable(search, on_stop)

@@ -97,7 +97,7 @@ def write_outputs(
     out = Path(settings.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows = trial_rows(study)
-    write_atomic(out / "trials.json", json.dumps(rows, indent=1))
+    write_atomic(out / "trials.json", json.dumps(rows, indent=1))  # a kill keeps the last whole
     plot_progress(rows, out / "hpo_progress.png", title=f"{settings.env}: {study_name}")
     complete = [row for row in rows if row["state"] == "COMPLETE"]
     summary: dict[str, Any] = {

@@ -93,7 +93,8 @@ def run_sweep(
       devices: local devices (of every process) the lanes are split over (None: all;
         `sharding.run_lanes`). Each lane gets the bits it gets on one device of one process.
       progress_fn: if given, called by a host callback every `progress_every` iterations,
-        once per lane (`make_train`'s progress_fn; padding copies stay quiet); off by default.
+        once per lane (`make_train`'s progress_fn; padding copies stay quiet), with the lane's
+        index in `points` as `metrics["train/lane"]`; off by default.
       **settings: fixed TDPO settings (TDPOConfig or HParams fields) for all lanes.
     Raises:
       ValueError: a bad grid key or value (naming it), a bad setting, a count < 1, or more
@@ -119,7 +120,7 @@ def run_sweep(
     train = make_train(
         env, config, iterations, progress_fn=progress_fn, progress_every=progress_every
     )
-    _, metrics = sharding.run_lanes(jax.vmap(train), mesh, keys, hparams, mark_padding=True)
+    _, metrics = _run_lanes(train, mesh, keys, hparams)
     payoff = np.asarray(metrics.normalized_payoff)  # [lanes, iterations], on the host
     rejected = np.asarray(metrics.rejected).sum(axis=1)  # [lanes]
     elapsed = time.perf_counter() - start
@@ -140,6 +141,18 @@ def run_sweep(
         "processes": jax.process_count(),
         "process_lanes": sharding.process_lanes(len(points), mesh),
     }
+
+
+def _run_lanes(train: Any, mesh: Any, keys: jax.Array, hparams: HParams) -> Any:
+    """`sharding.run_lanes` of the vmapped `train`, each lane's index (-1 on the padding copies,
+    which stay quiet) as its third argument: the progress reports name their lane, so a sweep
+    that is stopped keeps every lane's curve so far."""
+
+    def lane(key: jax.Array, hparams: HParams, index: jax.Array, real: jax.Array) -> Any:
+        return train(key, hparams, jnp.where(real, index, -1))
+
+    ids = jnp.arange(len(keys))
+    return sharding.run_lanes(jax.vmap(lane), mesh, keys, hparams, ids, mark_padding=True)
 
 
 def lane_record(result: dict[str, Any], lane: int) -> dict[str, Any]:
