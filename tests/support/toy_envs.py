@@ -13,10 +13,31 @@ import jax.numpy as jnp
 from brax.envs.base import Env, State
 
 
-class SmoothOscillator(Env):
+class _ToyEnv(Env):
+    """What every toy env shares: pure JAX, fixed sizes given as class attributes."""
+
+    OBSERVATION_SIZE: int
+    ACTION_SIZE: int
+
+    @property
+    def observation_size(self) -> int:
+        return self.OBSERVATION_SIZE
+
+    @property
+    def action_size(self) -> int:
+        return self.ACTION_SIZE
+
+    @property
+    def backend(self) -> str:
+        return "jax"
+
+
+class SmoothOscillator(_ToyEnv):
     """Two coupled damped pendulums q ∈ R², torques u ∈ R², explicit Euler; reward −(‖q‖² +
     0.1‖v‖² + 0.01‖u‖²). With `fixed_init` the initial state ignores the key, which Theorem 3.1
     needs."""
+
+    OBSERVATION_SIZE, ACTION_SIZE = 4, 2
 
     def __init__(self, horizon: int = 20, dt: float = 0.05, fixed_init: bool = True):
         self.horizon, self.dt, self.fixed_init = horizon, dt, fixed_init
@@ -53,24 +74,14 @@ class SmoothOscillator(Env):
             pipeline_state=(q, v, t + 1), obs=jnp.concatenate([q, v]), reward=reward, done=done
         )
 
-    @property
-    def observation_size(self) -> int:
-        return 4
 
-    @property
-    def action_size(self) -> int:
-        return 2
-
-    @property
-    def backend(self) -> str:
-        return "jax"
-
-
-class Integrator(Env):
+class Integrator(_ToyEnv):
     """Easy env for short trainings: x' = x + 0.2u, reward −(x − 0.5)², x₀ ~ U[−1, 1], T = 20.
 
     Holding u = 0 scores ≈ −0.58; steering to 0.5 within a few steps scores ≈ −0.1.
     """
+
+    OBSERVATION_SIZE, ACTION_SIZE = 1, 1
 
     horizon = 20
 
@@ -86,23 +97,13 @@ class Integrator(Env):
         done = (t + 1 >= self.horizon).astype(x.dtype)
         return state.replace(pipeline_state=(x, t + 1), obs=x, reward=reward, done=done)
 
-    @property
-    def observation_size(self) -> int:
-        return 1
 
-    @property
-    def action_size(self) -> int:
-        return 1
-
-    @property
-    def backend(self) -> str:
-        return "jax"
-
-
-class FallingPole(Env):
+class FallingPole(_ToyEnv):
     """An unstable pole, x'' = x + u (explicit Euler, dt 0.1), reward 1 − x² per step, `done` once
     |x| > 1: early termination, as Brax's inverted_pendulum, with a smooth reward. x₀ ~ U[−0.5, 0.5]
     and v₀ = 0, so an unsteered episode ends after 13 to 40 steps or more."""
+
+    OBSERVATION_SIZE, ACTION_SIZE = 2, 1
 
     def __init__(self, horizon: int = 40):
         self.horizon = horizon
@@ -124,18 +125,6 @@ class FallingPole(Env):
         return state.replace(
             pipeline_state=(x, v), obs=jnp.stack([x, v]), reward=1 - x**2, done=done
         )
-
-    @property
-    def observation_size(self) -> int:
-        return 2
-
-    @property
-    def action_size(self) -> int:
-        return 1
-
-    @property
-    def backend(self) -> str:
-        return "jax"
 
 
 class Unstable(Integrator):
