@@ -124,18 +124,25 @@ def main() -> None:
         window = min(config.window, 5) if small else config.window
         params = policy_for(env, 300.0 if name.startswith("pendulum") else 3000.0)
         if "compile" in args.sections:
-            inputs = batch_inputs(env, 64 if small else 504, horizon, window)
-            ref, scan_first, scan_time = timed(scan_fn(env, params, horizon, window), *inputs)
-            got, first, run = timed(kernel_fn(env, params, horizon, window, 32, None), *inputs)
-            save(f"compile_{name}", {
-                "horizon": horizon, "lanes": int(inputs[0].shape[0]),
-                "kernel_compile_s": first - run, "kernel_s": run,
-                "scan_compile_s": scan_first - scan_time, "scan_s": scan_time,
-                "rel_discounted": rel(ref.discounted_return, got.discounted_return),
-                "rel_branch": rel(ref.branch_return, got.branch_return),
-                "rel_window_obs": rel(ref.window_obs, got.window_obs),
-                "steps_equal": bool(np.array_equal(ref.steps, got.steps)),
-            })  # fmt: skip
+            # both at full float32 ("highest": JAX's default on a GPU is TF32 matrix products,
+            # which the first run compared against); over a short horizon too, before the
+            # leg's chaos sets in
+            for length in sorted({min(horizon, 200), horizon}):
+                inputs = batch_inputs(env, 64 if small else 504, length, window)
+                with jax.default_matmul_precision("highest"):
+                    ref, scan_first, scan_time = timed(scan_fn(env, params, length, window),
+                                                       *inputs)  # fmt: skip
+                    got, first, run = timed(kernel_fn(env, params, length, window, 32, None),
+                                            *inputs)  # fmt: skip
+                save(f"compile_{name}_{length}", {
+                    "horizon": length, "lanes": int(inputs[0].shape[0]),
+                    "kernel_compile_s": first - run, "kernel_s": run,
+                    "scan_compile_s": scan_first - scan_time, "scan_s": scan_time,
+                    "rel_discounted": rel(ref.discounted_return, got.discounted_return),
+                    "rel_branch": rel(ref.branch_return, got.branch_return),
+                    "rel_window_obs": rel(ref.window_obs, got.window_obs),
+                    "steps_equal": bool(np.array_equal(ref.steps, got.steps)),
+                })  # fmt: skip
         if "raw" in args.sections:
             for lanes in (64,) if small else args.lanes:
                 inputs = batch_inputs(env, lanes, horizon, window)
