@@ -1,6 +1,6 @@
 #!/bin/bash
-# The reference's whole leg run (19,840 iterations, 4·10¹⁰ counted steps) with the rollout kernel,
-# continued across device calls. The run directory lives in .runs/leg_headline (git-ignored:
+# The reference's whole leg run (19,840 iterations, 4·10¹⁰ counted steps) with the default scan
+# rollouts (the kernel measured slower on a GPU, BENCHMARKS.md), continued across device calls. The run directory lives in .runs/leg_headline (git-ignored:
 # `echo /.runs/ >> .git/info/exclude`); carry .whl and .runs, and after each call unpack the
 # returned archive over .runs here:  tar xzf <files_at>/leg_headline.tgz
 # A call trains for HEADLINE_SECONDS (default 500), then SIGTERM checkpoints the run (exit 143)
@@ -13,7 +13,7 @@ if [ -f "$RUN/config.json" ]; then
   CMD=(python3 -m tdpo_jax.train --resume "$RUN" --iterations 19840 --log none)
 else
   mkdir -p .runs
-  CMD=(python3 -m tdpo_jax.train --env leg --rollout kernel --iterations 19840 --seed 0
+  CMD=(python3 -m tdpo_jax.train --env leg --iterations 19840 --seed 0
        --run-dir "$RUN" --checkpoint-every-s 120 --log none)
 fi
 echo "${CMD[@]}" | tee "$OUT/headline_command.txt"
