@@ -14,9 +14,11 @@ stage() {
     | tee -a "$OUT/kernel_campaign.log"
 }
 if [ $# -gt 0 ]; then stage "$@"; exit; fi
-stage --envs leg --sections compile iteration
-stage --envs leg --sections raw --lanes 504 --variants 32x4 16x2 32x4h 32x1
+# one lane per thread (block = 32 × warps: no [B] vector replicated over warps) first, since the
+# first GPU runs (BENCHMARKS.md) found 32x4 slower than the scan with each warp doing all the physics
+stage --envs leg --sections raw --lanes 504 --variants 128x4 64x2 32x1 32x4
+stage --envs leg --sections compile
+stage --envs pendulum --sections raw --lanes 504 --variants 128x4 64x2 32x4
+stage --envs leg --sections raw --lanes 4096 --variants 128x4 256x8 32x4
+stage --envs leg --sections iteration
 stage --envs leg --sections seeds
-stage --envs pendulum --sections compile iteration
-stage --envs leg --sections raw --lanes 4096 --variants 32x4 64x4
-stage --envs pendulum --sections raw --lanes 504 --variants 32x4 16x2
