@@ -43,6 +43,14 @@ stage() {
       --methods tdpo,rejax_ppo --seeds 8 --env-steps 2000000 --num-evals 10 --episodes 32 \
       --option tdpo.line_search=False tdpo.adaptive_exploration=False tdpo.wasserstein_coef=100 \
       tdpo.trust_region_radius=1000 tdpo.init_exploration_std=0.1 tdpo.num_pairs=64 ;;
+    # The same TDPO with branch times drawn within each base rollout's alive steps
+    # (TDPOConfig.branch_sampling="alive", issue 17 item 2), TDPO only: e7alive_inverted_pendulum
+    e7alive_*) local task=${1#e7alive_}
+      run "e7_${task}_alive" --env "brax:$task" --env-option backend=mjx --horizon 1000 \
+      --discount 0.99 --methods tdpo --seeds 8 --env-steps 2000000 --num-evals 10 --episodes 32 \
+      --option tdpo.line_search=False tdpo.adaptive_exploration=False tdpo.wasserstein_coef=100 \
+      tdpo.trust_region_radius=1000 tdpo.init_exploration_std=0.1 tdpo.num_pairs=64 \
+      tdpo.branch_sampling=alive ;;
     *) echo "unknown stage $1"; return 1 ;;
   esac
 }
