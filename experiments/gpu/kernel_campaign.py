@@ -90,6 +90,22 @@ def rel(a, b) -> float:
     return float(np.max(np.abs(a - b)) / (np.max(np.abs(a)) + 1e-30))
 
 
+def results_file(path: Path):
+    """The results dict kept in `path` (continued if it exists) and `save(name, value)`, which
+    records one measurement and rewrites the file at once, so a cut-off call keeps it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    results = json.loads(path.read_text()) if path.exists() else {}
+    results["device"] = str(jax.devices()[0].device_kind)
+    results["jax"] = jax.__version__
+
+    def save(name, value):
+        results[name] = value
+        path.write_text(json.dumps(results, indent=1))
+        print(name, json.dumps(value), flush=True)
+
+    return results, save
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--out", default="kernel_campaign")
@@ -104,17 +120,7 @@ def main() -> None:
         help="kernel block x warps (0 warps: Triton's default)",
     )
     args = parser.parse_args()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "kernel_campaign.json"
-    results = json.loads(path.read_text()) if path.exists() else {}
-    results["device"] = str(jax.devices()[0].device_kind)
-    results["jax"] = jax.__version__
-
-    def save(name, value):
-        results[name] = value
-        path.write_text(json.dumps(results, indent=1))
-        print(name, json.dumps(value), flush=True)
+    results, save = results_file(Path(args.out) / "kernel_campaign.json")
 
     small = args.small
     for name in args.envs:

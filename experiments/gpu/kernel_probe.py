@@ -15,13 +15,12 @@ JSON (kernel_probe.json) is written after every measurement; `--small` runs toy 
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import jax
 import numpy as np
-from kernel_campaign import batch_inputs, policy_for, rel  # experiments/gpu, beside this file
+from kernel_campaign import batch_inputs, policy_for, rel, results_file  # beside this file
 
 from tdpo_jax import envs, for_env, rollout_kernel
 from tdpo_jax.rollout import rollout
@@ -59,16 +58,7 @@ def main() -> None:
     parser.add_argument("--small", action="store_true")
     parser.add_argument("--sections", nargs="+", default=["agreement", "split"])
     args = parser.parse_args()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "kernel_probe.json"
-    results = json.loads(path.read_text()) if path.exists() else {}
-    results["device"] = str(jax.devices()[0].device_kind)
-
-    def save(name, value):
-        results[name] = value
-        path.write_text(json.dumps(results, indent=1))
-        print(name, json.dumps(value), flush=True)
+    _, save = results_file(Path(args.out) / "kernel_probe.json")
 
     lanes = 64 if args.small else 504
     horizon = 40 if args.small else 8000
