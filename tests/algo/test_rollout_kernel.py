@@ -7,6 +7,8 @@ float32-vs-float64 distance (two float32 programs that sum in different orders d
 way either drifts from the exact answer).
 """
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -35,20 +37,33 @@ def _batch(env, lanes, horizon, window, branches=1):
     return keys, times, offsets
 
 
-def _both(env, params, keys, times, offsets, horizon, window, discount=0.99, payoff=None):
-    def scan_one(k, t, o):
+@functools.cache
+def _programs(name, horizon, window, discount, payoff, x64):
+    """The jitted scan and kernel rollouts of env `name`, with the policy as an argument: tests of
+    the same env and settings (the two reference agents) share one compile of each."""
+    env = envs.make(name)
+
+    def scan_one(params, k, t, o):
         t = t if t.shape[0] > 1 else t[0]
         return rollout(env, params, k, horizon=horizon, discount=discount, branch_time=t,
                        offset=o, window=window, payoff_discount=payoff)  # fmt: skip
 
+    scan = jax.jit(jax.vmap(scan_one, in_axes=(None, 0, 0, 0)))
+    kernel = jax.jit(
+        lambda params, k, t, o: rollout_kernel.rollouts(
+            env, params, k, t, o, horizon=horizon, discount=discount, window=window,
+            payoff_discount=payoff, block=16,
+        )
+    )  # fmt: skip
+    return scan, kernel
+
+
+def _both(name, params, keys, times, offsets, horizon, window, discount=0.99, payoff=None):
+    x64 = jax.config.jax_enable_x64
+    scan_program, kernel_program = _programs(name, horizon, window, discount, payoff, x64)
     with jax.default_matmul_precision("highest"):
-        scan = jax.jit(jax.vmap(scan_one))(keys, times, offsets)
-        kernel = jax.jit(
-            lambda k, t, o: rollout_kernel.rollouts(
-                env, params, k, t, o, horizon=horizon, discount=discount, window=window,
-                payoff_discount=payoff, block=16,
-            )
-        )(keys, times, offsets)  # fmt: skip
+        scan = scan_program(params, keys, times, offsets)
+        kernel = kernel_program(params, keys, times, offsets)
     if times.shape[1] == 1:  # the scan's single-branch fields have no K axis
         kernel = kernel._replace(
             branch_return=kernel.branch_return[:, 0],
@@ -80,7 +95,7 @@ def test_pendulum_kernel_equals_scan_in_float64(name):
         horizon = for_env(env)[0].horizon
         params = _acting_policy(env, jnp.float64, 300.0)
         batch = _batch(env, 20, horizon, 4)
-        scan, kernel = _both(env, params, *batch, horizon, 4, payoff=0.98)
+        scan, kernel = _both(name, params, *batch, horizon, 4, payoff=0.98)
         _assert_close(scan, kernel, 1e-11)
 
 
@@ -88,7 +103,9 @@ def test_pendulum_kernel_shared_bases_and_float32_full_length():
     env = envs.make("pendulum_delay_2")
     horizon = for_env(env)[0].horizon
     params = _acting_policy(env, jnp.float32, 300.0)
-    scan, kernel = _both(env, params, *_batch(env, 24, horizon, 3, branches=3), horizon, 3)
+    scan, kernel = _both(
+        "pendulum_delay_2", params, *_batch(env, 24, horizon, 3, branches=3), horizon, 3
+    )
     _assert_close(scan, kernel, 1e-5)
     assert kernel.branch_return.shape == (24, 3) and kernel.window_obs.shape == (24, 3, 3, 3)
 
@@ -99,7 +116,7 @@ def test_leg_kernel_equals_scan_in_float64(name):
         env = envs.make(name)
         horizon = 300 if name.startswith("leg_100hz") is False else 40
         params = _acting_policy(env, jnp.float64, 3000.0)
-        scan, kernel = _both(env, params, *_batch(env, 16, horizon, 10), horizon, 10, 0.999)
+        scan, kernel = _both(name, params, *_batch(env, 16, horizon, 10), horizon, 10, 0.999)
         _assert_close(scan, kernel, 1e-9)
 
 
@@ -109,10 +126,12 @@ def test_leg_kernel_full_episode_in_float32_drifts_no_more_than_float32_itself()
     horizon = env.tdpo_defaults["horizon"]
     params = _acting_policy(env, jnp.float32, 3000.0)
     batch = _batch(env, 16, horizon, 10)
-    scan, kernel = _both(env, params, *batch, horizon, 10, 0.99975)
+    scan, kernel = _both("leg", params, *batch, horizon, 10, 0.99975)
     with jax.enable_x64(True):
         params64 = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), params)
-        scan64, _ = _both(envs.make("leg"), params64, *batch, horizon, 10, 0.99975)
+        scan_program64, _ = _programs("leg", horizon, 10, 0.99975, None, True)
+        with jax.default_matmul_precision("highest"):
+            scan64 = scan_program64(params64, *batch)  # the float32 drift's yardstick
     for field in ("discounted_return", "branch_return"):
         own = _relative(getattr(scan64, field), getattr(scan, field))
         ours = _relative(getattr(scan, field), getattr(kernel, field))
@@ -132,7 +151,7 @@ def test_reference_agents_score_the_same_in_the_kernel(agent):
         with jax.enable_x64(x64):
             dtype = jnp.float64 if x64 else jnp.float32
             params = load_policy(AGENTS / f"{agent}.npz", dtype)
-            scan, kernel = _both(envs.make("leg"), params, keys, *greedy, horizon, 0, discount)
+            scan, kernel = _both("leg", params, keys, *greedy, horizon, 0, discount)
             payoffs[x64] = (np.mean(scan.discounted_return), np.mean(kernel.discounted_return))
     own = _relative(payoffs[True][0], payoffs[False][0])
     assert _relative(payoffs[False][0], payoffs[False][1]) <= max(1e-4, 3 * own)
