@@ -15,41 +15,21 @@ JSON (kernel_probe.json) is written after every measurement; `--small` runs toy 
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import jax
 import numpy as np
-from kernel_campaign import batch_inputs, policy_for, rel, results_file  # beside this file
+from kernel_campaign import (  # beside this file
+    batch_inputs,
+    kernel_fn,
+    policy_for,
+    rel,
+    results_file,
+    scan_fn,
+    timed,
+)
 
-from tdpo_jax import envs, for_env, rollout_kernel
-from tdpo_jax.rollout import rollout
-
-
-def scan_program(env, params, horizon, window):
-    def one(k, t, o):
-        return rollout(env, params, k, horizon=horizon, discount=0.999, branch_time=t, offset=o,
-                       window=window)  # fmt: skip
-
-    return jax.jit(jax.vmap(one))
-
-
-def kernel_program(env, params, horizon, window):
-    return jax.jit(
-        lambda k, t, o: rollout_kernel.rollouts(
-            env, params, k, t, o, horizon=horizon, discount=0.999, window=window, block=32,
-            num_warps=4,
-        )
-    )  # fmt: skip
-
-
-def timed(fn, *args):
-    start = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    first = time.perf_counter() - start
-    start = time.perf_counter()
-    out = jax.block_until_ready(fn(*args))
-    return out, first, time.perf_counter() - start
+from tdpo_jax import envs, for_env
 
 
 def main() -> None:
@@ -69,18 +49,17 @@ def main() -> None:
         window = min(for_env(env)[0].window, horizon // 4)
         params = policy_for(env, 300.0 if name == "pendulum" else 3000.0)
         inputs = batch_inputs(env, lanes, horizon, window)
-        kernel = kernel_program(env, params, horizon, window)
+        kernel = kernel_fn(env, params, horizon, window, block=32, warps=4)
         if "profile" in args.sections:  # one launch each for ncu (compiles come from the cache)
             jax.block_until_ready(kernel(*inputs))
             print("profiled", label, flush=True)
             continue
         if "agreement" in args.sections and not options:
             with jax.default_matmul_precision("highest"):
-                scan = scan_program(env, params, horizon, window)
-                ref, _, scan_s = timed(scan, *inputs)
-                got, first, kernel_s = timed(kernel, *inputs)
+                ref, _, scan_s = timed(scan_fn(env, params, horizon, window), *inputs, repeats=1)
+                got, first, kernel_s = timed(kernel, *inputs, repeats=1)
             # the same scan at JAX's default precision (TF32 matrix products on the GPU)
-            tf32 = scan_program(env, params, horizon, window)(*inputs)
+            tf32 = scan_fn(env, params, horizon, window)(*inputs)
             save(f"agreement_{label}", {
                 "lanes": lanes, "horizon": horizon,
                 "kernel_vs_scan_highest": {
@@ -100,7 +79,7 @@ def main() -> None:
             })  # fmt: skip
         elif "split" in args.sections:
             with jax.default_matmul_precision("highest"):
-                _, first, kernel_s = timed(kernel, *inputs)
+                _, first, kernel_s = timed(kernel, *inputs, repeats=1)
             save(f"split_{label}", {
                 "lanes": lanes, "horizon": horizon,
                 "kernel_us_per_step": 1e6 * kernel_s / horizon,

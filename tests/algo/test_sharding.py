@@ -94,7 +94,7 @@ def test_on_eight_forced_host_devices():
     """Sharded sweeps, HPO batches, split lanes of one run and the bench's device rows on 8 CPU
     devices (XLA_FLAGS must be set before jax is imported: its own pytest process)."""
     flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=8"
-    env = {**os.environ, "XLA_FLAGS": flags.strip()}  # conftest's compile flags kept
+    env = {**os.environ, "XLA_FLAGS": flags.strip()}  # flags this process was given kept
     checks = Path(__file__).parent / "sharded_checks.py"
     run = run_module("pytest", "-q", "-p", "no:cacheprovider", str(checks), env=env, timeout=900)
     assert run.returncode == 0, run.stdout[-6000:] + run.stderr[-3000:]
