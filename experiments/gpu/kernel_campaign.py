@@ -12,12 +12,15 @@ Sections (each a JSON entry under its name):
   iteration_<env>: one reference TDPO iteration (make_iteration, jitted), scan vs kernel: compile
     and median time;
   seeds_<env>: S seeds vmapped (kernel): env steps/s against one seed's.
+`--tag` suffixes every entry's name (e.g. a run under other XLA_FLAGS, which each entry records);
+`--env-option KEY=VALUE` passes env settings (e.g. fused_loop=while for the leg).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 from pathlib import Path
@@ -115,16 +118,29 @@ def main() -> None:
     parser.add_argument("--lanes", nargs="+", type=int, default=[504, 4096])
     parser.add_argument(
         "--variants",
-        nargs="+",
+        nargs="*",
         default=["32x4", "16x2", "32x1", "64x4"],
         help="kernel block x warps (0 warps: Triton's default)",
     )
+    parser.add_argument("--methods", nargs="+", default=["scan", "kernel"],
+                        help="rollouts of the iteration section")  # fmt: skip
+    parser.add_argument("--tag", default="", help="suffix of every entry's name")
+    parser.add_argument("--env-option", nargs="*", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
-    results, save = results_file(Path(args.out) / "kernel_campaign.json")
+    results, save_entry = results_file(Path(args.out) / "kernel_campaign.json")
+    env_options = dict(_option(o) for o in args.env_option)
+    flags = os.environ.get("XLA_FLAGS", "")
+
+    def tagged(name):
+        return f"{name}_{args.tag}" if args.tag else name
+
+    def save(name, value):
+        save_entry(tagged(name),
+                   {**value, "xla_flags": flags, "env_options": env_options})  # fmt: skip
 
     small = args.small
     for name in args.envs:
-        env = envs.make(name)
+        env = envs.make(name, **env_options)
         config, _ = for_env(env)
         horizon = 50 if small else config.horizon
         window = min(config.window, 5) if small else config.window
@@ -167,7 +183,7 @@ def main() -> None:
                     save(f"raw_{name}_{lanes}", entry)
         if "iteration" in args.sections:
             entry = {}
-            for method in ("scan", "kernel"):
+            for method in args.methods:
                 overrides = {"rollout": method}
                 if small:
                     overrides.update(horizon=horizon, num_pairs=16, line_search_states=4)
@@ -193,7 +209,7 @@ def main() -> None:
             )
             many = jax.jit(jax.vmap(iteration, in_axes=(0, None)))
             _, first, run = timed(many, states, hp)
-            one_s = results.get(f"iteration_{name}", {}).get("kernel_iteration_s")
+            one_s = results.get(tagged(f"iteration_{name}"), {}).get("kernel_iteration_s")
             entry = {
                 "seeds": seeds,
                 "compile_s": first - run,
@@ -203,6 +219,19 @@ def main() -> None:
             if one_s:
                 entry["ratio_to_one_seed"] = seeds * one_s / run
             save(f"seeds_{name}", entry)
+
+
+def _option(text: str) -> tuple[str, object]:
+    """KEY=VALUE with VALUE as a Python literal where it is one (3, 0.5, True), else a string."""
+    import ast
+
+    key, sep, value = text.partition("=")
+    if not sep:
+        raise SystemExit(f"--env-option wants KEY=VALUE, got {text!r}")
+    try:
+        return key, ast.literal_eval(value)
+    except (ValueError, SyntaxError):
+        return key, value
 
 
 if __name__ == "__main__":
