@@ -270,3 +270,24 @@ def test_a_nan_policy_in_the_baseline_scorer_is_recorded_as_null_and_exits_3(
     assert diverged["final_payoff"] is None and diverged["curve_payoff"] == [-5.0, None]
     assert diverged["policy"] is None and not (out / "tdpo_seed1.npz").exists()
     assert (out / "comparison.png").exists()
+
+
+@pytest.mark.parametrize("method", ["ppo", "rejax_ppo", "td3", "trpo"])
+def test_the_long_horizon_leg_takes_table_8_and_the_100hz_leg_does_not(method):
+    from tdpo_jax.baselines.settings import method_option_names, method_settings
+
+    leg = method_settings(method, "leg", {})
+    discount = leg.get("discounting", leg.get("gamma"))
+    assert discount == 0.99975  # Table 8's horizon-scaled discount (the leg's own TDPO γ)
+    assert set(leg) <= method_option_names(method)  # every name is one the library takes
+    assert method_settings(method, "leg_simplified", {}) == leg
+    short = method_settings(method, "leg_100hz", {})
+    assert short.get("discounting", short.get("gamma")) != 0.99975
+    sampling = {  # Table 8's sampling batch of 40000 steps per update
+        "ppo": lambda s: s["unroll_length"] * s["batch_size"] * s["num_minibatches"],
+        "rejax_ppo": lambda s: s["num_envs"] * s["num_steps"],
+        "trpo": lambda s: s["n_steps"] * 64,  # sb3_trpo's 64 envs
+    }
+    if method in sampling:
+        assert sampling[method](leg) == 40000
+    assert method_settings(method, "leg", {"batch_size": 7})["batch_size"] == 7  # overrides last

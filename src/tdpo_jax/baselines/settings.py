@@ -39,6 +39,20 @@ _TABLE3: dict[str, dict[str, tuple]] = {
         "num_steps": (64, 320, 1600),
     },
 }
+# Table 8 (the long-horizon leg: 4 kHz, T = 8000): the horizon-scaled values. Its batches are per
+# worker (the paper's collective batch is × 144 workers); one process here takes the per-worker
+# sampling batch of 40000 steps per update (five episodes). Table 8 gives no optimisation batch
+# for PPO: four minibatches, as Tables 3 and 5. Entropy 0 for PPO on the leg (C.10.2; Brax's
+# entropy_cost defaults to 1e-4, rejax's ent_coef to 0.01).
+_LEG_LONG: dict[str, dict[str, Any]] = {
+    "ppo": {"discounting": 0.99975, "gae_lambda": 0.9995, "entropy_cost": 0.0,
+            # 16 envs × 625 steps × (4 × 16) / 16 = 40000 steps per update
+            "num_envs": 16, "unroll_length": 625, "batch_size": 16, "num_minibatches": 4},
+    "rejax_ppo": {"gamma": 0.99975, "gae_lambda": 0.9995, "ent_coef": 0.0,
+                  "num_envs": 16, "num_steps": 2500, "num_minibatches": 4},  # 16 × 2500 = 40000
+    "td3": {"gamma": 0.99975, "buffer_size": 2_000_000, "fill_buffer": 4000, "batch_size": 128},
+    "trpo": {"gamma": 0.99975, "gae_lambda": 0.9995, "n_steps": 625},  # × 64 envs = 40000
+}  # fmt: skip
 METHODS = ("tdpo", "ppo", "td3", "trpo", "rejax_ppo")
 # Tuned, not from the paper: the NLR pendulum's terminal reward is C_R·R ≈ 1.3e4·R, and Brax PPO
 # with reward_scaling 1 diverges on it; 1e-3 was the best of {1e-4, 1e-3, 1e-2} in the sweep
@@ -57,8 +71,13 @@ def horizon_column(env_name: str) -> int | None:
     return None
 
 
+def is_long_horizon_leg(env_name: str) -> bool:
+    """Whether `env_name` is a 4 kHz leg (T = 8000: Table 8), not a 100 Hz test leg (Tables 5-7)."""
+    return env_name.startswith("leg") and "100hz" not in env_name
+
+
 def method_settings(method: str, env_name: str, overrides: dict[str, Any]) -> dict[str, Any]:
-    """Settings passed to a method's adapter on `env_name` (Table 3, then `overrides`).
+    """Settings passed to a method's adapter on `env_name` (Table 3 or Table 8, then `overrides`).
 
     Raises:
       ValueError: unknown method.
@@ -68,7 +87,8 @@ def method_settings(method: str, env_name: str, overrides: dict[str, Any]) -> di
     column = horizon_column(env_name)
     table = {} if column is None or method == "tdpo" else _TABLE3[method]
     tuned = _NLR.get(method, {}) if env_name.startswith("pendulum_nlr") else {}
-    return {**{key: values[column] for key, values in table.items()}, **tuned, **overrides}
+    leg = _LEG_LONG.get(method, {}) if is_long_horizon_leg(env_name) else {}
+    return {**{key: values[column] for key, values in table.items()}, **tuned, **leg, **overrides}
 
 
 # What the adapters pass themselves (the budget, the env, the seed, our callbacks): not settings.
