@@ -4,11 +4,18 @@
 # finishes). Usage: bash experiments/run_comparisons.sh STAGE... (default: all, in priority order).
 set -uo pipefail
 cd "$(dirname "$0")/.."
-PY=.venv/bin/python
-OUT=experiments/results/compare
+PY=${PY:-.venv/bin/python}  # the GPU scripts run it with the device's python3
+OUT=${COMPARE_OUT:-experiments/results/compare}
 # A stage STAGE+METHODS reruns only those methods of STAGE into its directory (e.g. e6_none+tdpo).
-run() { local name=$1; shift; echo "=== $name: $* ${ONLY:+--methods $ONLY}"
-  $PY -m tdpo_jax.compare --out "$OUT/$name" "$@" ${ONLY:+--methods "$ONLY"}; }
+# (compare takes --methods once: ONLY replaces the stage's own.)
+run() { local name=$1 args=() skip=; shift
+  for a in "$@"; do
+    if [ -n "$skip" ]; then skip=; continue; fi
+    if [ -n "$ONLY" ] && [ "$a" = --methods ]; then skip=1; continue; fi
+    args+=("$a")
+  done
+  echo "=== $name: ${args[*]} ${ONLY:+--methods $ONLY}"
+  $PY -m tdpo_jax.compare --out "$OUT/$name" "${args[@]}" ${ONLY:+--methods "$ONLY"}; }
 # Brax PPO recompiles its program for every seed; a persistent cache makes seeds 1.. reuse seed 0's.
 export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-/tmp/tdpo_jax_compare_cache}
 export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=${JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS:-1}
@@ -51,6 +58,10 @@ stage() {
       --option tdpo.line_search=False tdpo.adaptive_exploration=False tdpo.wasserstein_coef=100 \
       tdpo.trust_region_radius=1000 tdpo.init_exploration_std=0.1 tdpo.num_pairs=64 \
       tdpo.branch_sampling=alive ;;
+    # E2, the long-horizon leg (issue 17 item 1): every method at E2_STEPS env steps per seed
+    # (default 2e8), Table 8's baseline settings; e2_leg+tdpo runs one method of it
+    e2_leg|e2_leg_simplified) run "$1" --env "${1#e2_}" --methods tdpo,ppo,rejax_ppo,td3 \
+      --seeds 8 --env-steps "${E2_STEPS:-200000000}" --num-evals 10 --episodes 64 ;;
     *) echo "unknown stage $1"; return 1 ;;
   esac
 }
