@@ -1,8 +1,21 @@
 """Fixtures shared by every test; shared code (toy envs, the subprocess runner, small settings) is
 in `support/`."""
 
+import os
+import tempfile
+from pathlib import Path
+
 import jax
 import pytest
+
+# One persistent compilation cache for the tests of a run (both xdist workers): a program that
+# several tests build alike (the same env rollout, the same iteration) compiles once. Per user,
+# under the temp folder; TDPO_JAX_TEST_CACHE names another (e.g. a fresh one to time the suite).
+_CACHE = os.environ.get("TDPO_JAX_TEST_CACHE") or str(
+    Path(tempfile.gettempdir()) / f"tdpo_jax_test_cache_{os.getuid()}"
+)
+jax.config.update("jax_compilation_cache_dir", _CACHE)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
 @pytest.fixture

@@ -79,13 +79,21 @@ def scan_fn(env, params, horizon, window):
     return jax.jit(run)
 
 
-def kernel_fn(env, params, horizon, window, block, warps, hoist=False):
+def kernel_fn(env, params, horizon, window, block, warps, hoist=False, dot="ieee"):
     def run(keys, times, offsets):
         return rollout_kernel.rollouts(env, params, keys, times, offsets, horizon=horizon,
                                        discount=0.999, window=window, block=block,
-                                       num_warps=warps, hoist_weights=hoist)  # fmt: skip
+                                       num_warps=warps, hoist_weights=hoist,
+                                       dot_precision=dot)  # fmt: skip
 
     return jax.jit(run)
+
+
+def parse_variant(variant: str) -> tuple:
+    """'BLOCKxWARPS[h][t]' → (block, warps or None, hoist, dot precision): suffix h hoists the
+    weights into registers, t takes tf32x3 hidden products (0 warps: Triton's default)."""
+    block, warps = (int(x) for x in variant.rstrip("ht").split("x"))
+    return block, warps or None, "h" in variant, "tf32x3" if "t" in variant else "ieee"
 
 
 def rel(a, b) -> float:
@@ -120,10 +128,18 @@ def main() -> None:
         "--variants",
         nargs="*",
         default=["32x4", "16x2", "32x1", "64x4"],
-        help="kernel block x warps (0 warps: Triton's default)",
+        help="kernel block x warps (0 warps: Triton's default), suffix h: weights hoisted, "
+        "t: tf32x3 hidden products",
     )
     parser.add_argument("--methods", nargs="+", default=["scan", "kernel"],
                         help="rollouts of the iteration section")  # fmt: skip
+    parser.add_argument(
+        "--agree-variant",
+        default="32x0",
+        help="the kernel variant the compile section checks against the scan",
+    )
+    parser.add_argument("--short-agreement", action="store_true",
+                        help="compile section: only the 200-step agreement")  # fmt: skip
     parser.add_argument("--tag", default="", help="suffix of every entry's name")
     parser.add_argument("--env-option", nargs="*", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
@@ -149,14 +165,17 @@ def main() -> None:
             # both at full float32 ("highest": JAX's default on a GPU is TF32 matrix products,
             # which the first run compared against); over a short horizon too, before the
             # leg's chaos sets in
-            for length in sorted({min(horizon, 200), horizon}):
+            lengths = sorted({min(horizon, 200), horizon})
+            for length in lengths[: 1 if args.short_agreement else None]:
                 inputs = batch_inputs(env, 64 if small else 504, length, window)
+                block, warps, hoist, dot = parse_variant(args.agree_variant)
                 with jax.default_matmul_precision("highest"):
                     ref, scan_first, scan_time = timed(scan_fn(env, params, length, window),
                                                        *inputs)  # fmt: skip
-                    got, first, run = timed(kernel_fn(env, params, length, window, 32, None),
-                                            *inputs)  # fmt: skip
-                save(f"compile_{name}_{length}", {
+                    got, first, run = timed(kernel_fn(env, params, length, window, block, warps,
+                                                      hoist, dot), *inputs)  # fmt: skip
+                save(f"compile_{name}_{length}" + ("" if args.agree_variant == "32x0" else
+                                                   f"_{args.agree_variant}"), {
                     "horizon": length, "lanes": int(inputs[0].shape[0]),
                     "kernel_compile_s": first - run, "kernel_s": run,
                     "scan_compile_s": scan_first - scan_time, "scan_s": scan_time,
@@ -174,9 +193,7 @@ def main() -> None:
                 entry["scan_compile_s"] = first - run
                 save(f"raw_{name}_{lanes}", entry)
                 for variant in args.variants:
-                    hoist = variant.endswith("h")
-                    block, warps = (int(x) for x in variant.rstrip("h").split("x"))
-                    fn = kernel_fn(env, params, horizon, window, block, warps or None, hoist)
+                    fn = kernel_fn(env, params, horizon, window, *parse_variant(variant))
                     _, first, run = timed(fn, *inputs)
                     entry[f"kernel_{variant}_us_per_step"] = 1e6 * run / horizon
                     entry[f"kernel_{variant}_compile_s"] = first - run

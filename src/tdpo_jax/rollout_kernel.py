@@ -28,6 +28,9 @@ from tdpo_jax.rollout import RolloutResult
 
 DEFAULT_BLOCK = 32  # lanes per program; ≥ 16 for Triton's dot
 MIN_DOT = 16  # Triton's smallest dot dimension
+# The hidden layers' products: "ieee" in float32 FMAs; "tf32x3" on tensor cores as three TF32
+# products (high·high + high·low + low·high), ~float32 accuracy at a fraction of the instructions.
+DOT_PRECISIONS = ("ieee", "tf32x3")
 
 
 def lane_model(env: Env) -> Any:
@@ -83,7 +86,7 @@ def _load_policy(weight_refs: tuple, obs_size: int, action_size: int) -> tuple:
     return first, weight_refs[1][...], hidden, output
 
 
-def _policy(policy: tuple, obs: tuple) -> tuple:
+def _policy(policy: tuple, obs: tuple, precision: Any = jax.lax.Precision.HIGHEST) -> tuple:
     """μ_θ(o) on a block: obs is a tuple of [B] vectors, the result a tuple of act [B] vectors.
 
     The first layer is a sum of broadcast products over the few observation entries, the hidden
@@ -95,7 +98,7 @@ def _policy(policy: tuple, obs: tuple) -> tuple:
         pre = pre + o[:, None] * row[None, :]
     hidden = jnp.tanh(pre + first_bias[None, :])
     for w, b in hidden_layers:
-        hidden = jnp.tanh(jnp.dot(hidden, w, precision=jax.lax.Precision.HIGHEST) + b[None, :])
+        hidden = jnp.tanh(jnp.dot(hidden, w, precision=precision) + b[None, :])
     return tuple(jnp.sum(hidden * row[None, :], axis=1) + bias for row, bias in output)
 
 
@@ -113,6 +116,7 @@ def rollouts(
     block: int = DEFAULT_BLOCK,
     num_warps: int | None = None,
     hoist_weights: bool = False,
+    dot_precision: str = "ieee",
     interpret: bool | None = None,
 ) -> RolloutResult:
     """`jax.vmap(rollout.rollout)` over M lanes, as one kernel.
@@ -128,6 +132,8 @@ def rollouts(
       num_warps: Triton warps per program (None: Triton's default).
       hoist_weights: load the policy weights into registers once, before the time loop, instead
         of from the (L1-cached) refs at every step; more registers per thread.
+      dot_precision: the hidden layers' products, one of `DOT_PRECISIONS` (interpreted on a
+        CPU, both are float32 products).
       interpret: run the kernel through XLA instead of Triton (default: on a CPU backend).
     Returns:
       A `RolloutResult` with a leading [M] axis (and [M, K] branch fields).
@@ -137,7 +143,14 @@ def rollouts(
     model = lane_model(env)
     if block < MIN_DOT or block & (block - 1):
         raise ValueError(f"block must be a power of 2 ≥ {MIN_DOT}, got {block}")
+    if dot_precision not in DOT_PRECISIONS:
+        raise ValueError(f"dot_precision must be one of {DOT_PRECISIONS}, got {dot_precision!r}")
     interpret = jax.default_backend() == "cpu" if interpret is None else interpret
+    precision = (
+        jax.lax.DotAlgorithmPreset.TF32_TF32_F32_X3
+        if dot_precision == "tf32x3" and not interpret
+        else jax.lax.Precision.HIGHEST
+    )
     num_lanes, num_branches = branch_times.shape
     states = jax.vmap(env.reset)(reset_keys)
     dtype = states.obs.dtype
@@ -212,7 +225,7 @@ def rollouts(
             since = tuple(t - time for time in times)
             in_window = tuple((s >= 0) & (s < window) for s in since)
             policy = hoisted or _load_policy(weight_refs, obs_size, action_size)
-            mean = _policy(policy, obs)
+            mean = _policy(policy, obs, precision)
             action = tuple(
                 m + jnp.where(in_window[0], o, 0.0) for m, o in zip(mean, offset, strict=True)
             )

@@ -214,3 +214,10 @@ def test_kernel_refuses_what_it_cannot_run():
         for_env(envs.make("pendulum"), rollout="kernel", lane_devices=2)
     with pytest.raises(ValueError, match="rollout"):
         for_env(envs.make("pendulum"), rollout="fast")
+    pendulum = envs.make("pendulum")
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    params = init_policy(jax.random.PRNGKey(1), pendulum.observation_size, pendulum.action_size)
+    with pytest.raises(ValueError, match=r"dot_precision must be one of \('ieee', 'tf32x3'\)"):
+        rollout_kernel.rollouts(pendulum, params, keys, jnp.zeros((2, 1), jnp.int32),
+                                jnp.zeros((2, 1)), horizon=5, discount=0.99, window=1,
+                                dot_precision="bf16")  # fmt: skip
