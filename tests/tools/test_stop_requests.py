@@ -38,6 +38,7 @@ def test_a_stopped_sweep_keeps_every_lanes_curve_so_far(tmp_path, child_env):
     assert "stopped by SIGINT" in out
     partial = json.loads((tmp_path / "sweep.json").read_text())
     assert partial["interrupted"] == "SIGINT" and partial["lanes"] == 4
+    assert partial["total_lanes"] == 4 and partial["lanes_in_other_processes"] == []
     for point in partial["points"]:
         assert point["reported_iterations"][:2] == [5, 10] and len(point["payoffs"]) >= 2
     assert {(p["seed"], p["cg_damping"]) for p in partial["points"]} == {
@@ -109,6 +110,8 @@ def test_a_stopped_group_of_processes_keeps_each_process_lanes(tmp_path, child_e
         code, out = child.finish(timeout=60)
         assert code == 128 + signal.SIGTERM, out
         assert "Traceback" not in out and "stopped by SIGTERM" in out
+        other = "2-3" if i == 0 else "0-1"
+        assert f"lanes {other} are the other processes' (in their files under out/lanes)" in out
         for lane in (2 * i, 2 * i + 1):  # 4 lanes, blocks of 2 per process
             record = json.loads((tmp_path / "out" / "lanes" / f"lane-{lane:04d}.json").read_text())
             assert record["process"] == i and record["interrupted"] == "SIGTERM"
@@ -116,3 +119,4 @@ def test_a_stopped_group_of_processes_keeps_each_process_lanes(tmp_path, child_e
     assert time.monotonic() - sent < 30
     partial = json.loads((tmp_path / "out" / "sweep.json").read_text())
     assert [p["lane"] for p in partial["points"]] == [0, 1]  # process 0 writes its own lanes
+    assert partial["total_lanes"] == 4 and partial["lanes_in_other_processes"] == [2, 3]

@@ -135,6 +135,10 @@ def _sweep(args: SweepArgs, grid: dict[str, list[float]]) -> None:
                 kept.append(str(path))
         if kept:
             print(f"the curves so far are in {' and '.join(kept)}")
+        if partial["lanes_in_other_processes"]:
+            where = f" (in their files under {args.out_dir / 'lanes'})" if args.out_dir else ""
+            print(f"lanes {_ranges(partial['lanes_in_other_processes'])} are the other "
+                  f"processes'{where}; this process holds lanes {_ranges(here)}")  # fmt: skip
 
     result = run_stoppable(sweep, on_stop, "keeping the curves so far")
     if args.out_dir is not None:
@@ -204,7 +208,11 @@ class LaneProgress:
             point, curve = self.points[lane], sorted(self.curves[lane])
             points.append({"lane": lane, **point, "reported_iterations": [i for i, _ in curve],
                            "payoffs": [_finite(p) for _, p in curve]})  # fmt: skip
+        # In a group of processes this one holds only its own lanes' curves (a stopped process
+        # does not wait for the others): say which lanes are elsewhere, in their lane files.
+        elsewhere = sorted(set(range(len(self.points))) - set(self.here))
         return {"interrupted": reason, "iterations": iterations, "lanes": self.lanes,
+                "total_lanes": len(self.points), "lanes_in_other_processes": elsewhere,
                 "points": points}  # fmt: skip
 
 
