@@ -90,8 +90,8 @@ def _policy(policy: tuple, obs: tuple, precision: Any = jax.lax.Precision.HIGHES
     """μ_θ(o) on a block: obs is a tuple of [B] vectors, the result a tuple of act [B] vectors.
 
     The first layer is a sum of broadcast products over the few observation entries, the hidden
-    layers are dots at full float32 precision (what the iteration's "highest" matmul precision
-    gives the scan), the output layer a row reduction per action entry."""
+    layers are dots at `precision` (by default full float32, what the iteration's "highest"
+    matmul precision gives the scan), the output layer a row reduction per action entry."""
     first, first_bias, hidden_layers, output = policy
     pre = obs[0][:, None] * first[0][None, :]
     for o, row in zip(obs[1:], first[1:], strict=True):

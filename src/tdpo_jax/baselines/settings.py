@@ -46,7 +46,7 @@ _TABLE3: dict[str, dict[str, tuple]] = {
 # entropy_cost defaults to 1e-4, rejax's ent_coef to 0.01).
 _LEG_LONG: dict[str, dict[str, Any]] = {
     "ppo": {"discounting": 0.99975, "gae_lambda": 0.9995, "entropy_cost": 0.0,
-            # 16 envs × 625 steps × (4 × 16) / 16 = 40000 steps per update
+            # Brax: batch 16 × 4 minibatches sequences of 625 steps = 40000 steps per update
             "num_envs": 16, "unroll_length": 625, "batch_size": 16, "num_minibatches": 4},
     "rejax_ppo": {"gamma": 0.99975, "gae_lambda": 0.9995, "ent_coef": 0.0,
                   "num_envs": 16, "num_steps": 2500, "num_minibatches": 4},  # 16 × 2500 = 40000
