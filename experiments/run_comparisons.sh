@@ -59,9 +59,12 @@ stage() {
       tdpo.trust_region_radius=1000 tdpo.init_exploration_std=0.1 tdpo.num_pairs=64 \
       tdpo.branch_sampling=alive ;;
     # E2, the long-horizon leg (issue 17 item 1): every method at E2_STEPS env steps per seed
-    # (default 2e8), Table 8's baseline settings; e2_leg+tdpo runs one method of it
+    # (default 2e8), Table 8's baseline settings; e2_leg+tdpo runs one method of it. E2_SEEDS
+    # seeds from E2_FIRST_SEED (default 8 from 0): Brax PPO's seeds run one after another, so a
+    # device call takes a few of them (E2_SEEDS=4 E2_FIRST_SEED=4 ... e2_leg+ppo: the rest)
     e2_leg|e2_leg_simplified) run "$1" --env "${1#e2_}" --methods tdpo,ppo,rejax_ppo,td3 \
-      --seeds 8 --env-steps "${E2_STEPS:-200000000}" --num-evals 10 --episodes 64 ;;
+      --seeds "${E2_SEEDS:-8}" --first-seed "${E2_FIRST_SEED:-0}" \
+      --env-steps "${E2_STEPS:-200000000}" --num-evals 10 --episodes 64 ;;
     *) echo "unknown stage $1"; return 1 ;;
   esac
 }

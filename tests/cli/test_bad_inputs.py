@@ -165,6 +165,7 @@ CASES = [
     ("compare", [*COMPARE[:-1], "{a_file}"], "is a file, not a directory"),
     ("compare", [*COMPARE[:-1], "{a_file}/sub"], "--out '"),
     ("compare", [*COMPARE, "--seeds", "0"], "--seeds, --env-steps, --num-evals and"),
+    ("compare", [*COMPARE, "--first-seed", "-1"], "invalid --first-seed=-1; valid: an integer 0"),
     ("compare", [*COMPARE, "--env-steps", "-5"], "must be ≥ 1"),
     ("compare", [*COMPARE, "--methods", "tdpo,ppq"], "ppq"),
     ("compare", [*COMPARE, "--option", "tdpo:discount=0.9"], "bad --option 'tdpo:discount=0.9'"),

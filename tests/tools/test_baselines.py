@@ -4,6 +4,7 @@ env, and a saved baseline policy scores the same in `python -m tdpo_jax.evaluate
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import jax
@@ -226,6 +227,9 @@ def test_compare_trains_tdpo_on_a_brax_task_at_its_scored_horizon_and_discount(t
     assert (run.settings["horizon"], run.settings["discount"]) == pytest.approx((20, 0.95))
     (run,) = run_method("tdpo", env, args, spec, {**small, "horizon": 10})
     assert run.settings["horizon"] == 10  # an explicit tdpo.horizon still wins
+    later = dataclasses.replace(args, first_seed=5)  # a later call's seeds, same --out
+    (run,) = run_method("tdpo", env, later, spec, small)
+    assert run.seed == 5
 
 
 def test_a_nan_policy_in_the_baseline_scorer_is_recorded_as_null_and_exits_3(

@@ -3,11 +3,11 @@
     python -m tdpo_jax.compare --env pendulum --methods tdpo,ppo,td3,trpo --seeds 8 \\
         --env-steps 1000000 --out runs/compare_pendulum
 
-Every method trains `--seeds` seeds (seeds 0..S−1; vmapped for TDPO and rejax's TD3/PPO, one
-after the other for Brax PPO and sb3 TRPO) for `--env-steps` env steps each, and every policy is
-scored with the same metric: `tdpo_jax.evaluate`'s normalised discounted payoff of the greedy
-policy on `--episodes` fixed initial states (`--eval-seed`). Writes, under DIR, one
-`<method>_seed<k>.json` (method, seed, env_steps, final_payoff, the curve against env steps and
+Every method trains `--seeds` seeds (seeds F..F+S−1 from `--first-seed` F, 0 by default; vmapped for
+TDPO and rejax's TD3/PPO, one after the other for Brax PPO and sb3 TRPO) for `--env-steps` env steps
+each, and every policy is scored with the same metric: `tdpo_jax.evaluate`'s normalised discounted
+payoff of the greedy policy on `--episodes` fixed initial states (`--eval-seed`). Writes, under DIR,
+one `<method>_seed<k>.json` (method, seed, env_steps, final_payoff, the curve against env steps and
 wall time, settings) and `.npz` policy per method and seed, as each method finishes, and
 `comparison.png` (payoff against env steps and wall time, 1000-sample bootstrap bands).
 Baselines need `pip install -e ".[baselines]"`.
@@ -41,7 +41,11 @@ class CompareArgs:
     methods: str = "tdpo,ppo,td3,trpo"
     """Comma-separated: tdpo, ppo (Brax), td3 (rejax), trpo (sb3-contrib), rejax_ppo."""
     seeds: int = 8
-    """Seeds 0..S−1 per method."""
+    """Seeds per method: first_seed..first_seed+S−1."""
+    first_seed: int = 0
+    """The first seed: a method's seeds split over several calls (a device call is ≤ 10 minutes)
+    into the same --out, each call writing its seeds' files; `experiments/compare_table.py`
+    tabulates and plots every seed's file there."""
     env_steps: int = 1_000_000
     """Env-step budget per seed (TDPO: rounded up to whole iterations, as train's
     --num-timesteps)."""
@@ -120,7 +124,7 @@ def run_method(method: str, env: Any, args: CompareArgs, spec: Any, options: dic
     """Trains `method` on all seeds and returns its `MethodRun`s."""
     import importlib
 
-    seeds = list(range(args.seeds))
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     settings = method_table.method_settings(method, args.env, options)
     if method in ("td3", "rejax_ppo"):
         from tdpo_jax.baselines.rejax_agents import train_rejax
@@ -154,7 +158,8 @@ def check_args(args: CompareArgs) -> tuple[list[str], dict[str, dict], Any, Any]
         raise ValueError(f"--methods {args.methods!r} names a method twice; name each once")
     if args.seeds < 1 or args.env_steps < 1 or args.num_evals < 1 or args.episodes < 1:
         raise ValueError("--seeds, --env-steps, --num-evals and --episodes must be ≥ 1")
-    check_seed(args.seeds - 1, "--seeds − 1")
+    check_seed(args.first_seed, "--first-seed")
+    check_seed(args.first_seed + args.seeds - 1, "--first-seed + --seeds − 1")
     check_seed(args.eval_seed, "eval_seed")
     if args.horizon is not None and args.horizon < 1:
         raise ValueError(f"invalid --horizon {args.horizon}; valid: an integer ≥ 1")
