@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from tdpo_jax import envs, for_env, init_train_state, make_iteration, rollout_kernel
+from tdpo_jax.config import parse_env_options
 from tdpo_jax.iteration import steps_per_iteration
 from tdpo_jax.policy import init_policy
 from tdpo_jax.rollout import rollout
@@ -144,7 +145,7 @@ def main() -> None:
     parser.add_argument("--env-option", nargs="*", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
     results, save_entry = results_file(Path(args.out) / "kernel_campaign.json")
-    env_options = dict(_option(o) for o in args.env_option)
+    env_options = parse_env_options(args.env_option)
     flags = os.environ.get("XLA_FLAGS", "")
 
     def tagged(name):
@@ -166,9 +167,9 @@ def main() -> None:
             # which the first run compared against); over a short horizon too, before the
             # leg's chaos sets in
             lengths = sorted({min(horizon, 200), horizon})
+            block, warps, hoist, dot = parse_variant(args.agree_variant)
             for length in lengths[: 1 if args.short_agreement else None]:
                 inputs = batch_inputs(env, 64 if small else 504, length, window)
-                block, warps, hoist, dot = parse_variant(args.agree_variant)
                 with jax.default_matmul_precision("highest"):
                     ref, scan_first, scan_time = timed(scan_fn(env, params, length, window),
                                                        *inputs)  # fmt: skip
@@ -236,19 +237,6 @@ def main() -> None:
             if one_s:
                 entry["ratio_to_one_seed"] = seeds * one_s / run
             save(f"seeds_{name}", entry)
-
-
-def _option(text: str) -> tuple[str, object]:
-    """KEY=VALUE with VALUE as a Python literal where it is one (3, 0.5, True), else a string."""
-    import ast
-
-    key, sep, value = text.partition("=")
-    if not sep:
-        raise SystemExit(f"--env-option wants KEY=VALUE, got {text!r}")
-    try:
-        return key, ast.literal_eval(value)
-    except (ValueError, SyntaxError):
-        return key, value
 
 
 if __name__ == "__main__":
