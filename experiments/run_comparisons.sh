@@ -20,6 +20,12 @@ run() { local name=$1 args=() skip=; shift
 export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-/tmp/tdpo_jax_compare_cache}
 export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=${JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS:-1}
 all="--methods tdpo,ppo,td3,trpo --seeds 8 --num-evals 10 --episodes 64 --option td3.num_envs=16"
+# E7: a Brax task (MJX pipeline) at T = 1000, and TDPO as the paper ran it there (no line search,
+# fixed exploration; C.9-scaled for actions in [-1, 1])
+e7="--env-option backend=mjx --horizon 1000 --discount 0.99 --seeds 8 --env-steps 2000000
+  --num-evals 10 --episodes 32"
+e7_tdpo="tdpo.line_search=False tdpo.adaptive_exploration=False tdpo.wasserstein_coef=100
+  tdpo.trust_region_radius=1000 tdpo.init_exploration_std=0.1 tdpo.num_pairs=64"
 stage() {
   case $1 in
     e1_v1_long) run e1_v1_long --env pendulum_nlr_v1 --methods tdpo --seeds 8 --env-steps 20000000 --num-evals 20 ;;
@@ -44,20 +50,12 @@ stage() {
     # The equal-budget tier with TD3 at 5e5 env steps / seed (what TD3 fits on this CPU)
     eq500k_pendulum*) run "$1" --env "${1#eq500k_}" --methods tdpo,rejax_ppo,td3 --seeds 8 \
       --env-steps 500000 --num-evals 10 --option td3.num_envs=16 ;;
-    # E7 on a Brax task (MJX pipeline), TDPO as the paper ran it (no line search, fixed
-    # exploration; C.9-scaled for actions in [-1, 1]) against rejax PPO at 2e6 env steps / seed
-    e7_*) run "$1" --env "brax:${1#e7_}" --env-option backend=mjx --horizon 1000 --discount 0.99 \
-      --methods tdpo,rejax_ppo --seeds 8 --env-steps 2000000 --num-evals 10 --episodes 32 \
-      --option tdpo.line_search=False tdpo.adaptive_exploration=False tdpo.wasserstein_coef=100 \
-      tdpo.trust_region_radius=1000 tdpo.init_exploration_std=0.1 tdpo.num_pairs=64 ;;
+    # E7 on a Brax task, TDPO against rejax PPO at 2e6 env steps / seed
+    e7_*) run "$1" --env "brax:${1#e7_}" $e7 --methods tdpo,rejax_ppo --option $e7_tdpo ;;
     # The same TDPO with branch times drawn within each base rollout's alive steps
     # (TDPOConfig.branch_sampling="alive", issue 17 item 2), TDPO only: e7alive_inverted_pendulum
-    e7alive_*) local task=${1#e7alive_}
-      run "e7_${task}_alive" --env "brax:$task" --env-option backend=mjx --horizon 1000 \
-      --discount 0.99 --methods tdpo --seeds 8 --env-steps 2000000 --num-evals 10 --episodes 32 \
-      --option tdpo.line_search=False tdpo.adaptive_exploration=False tdpo.wasserstein_coef=100 \
-      tdpo.trust_region_radius=1000 tdpo.init_exploration_std=0.1 tdpo.num_pairs=64 \
-      tdpo.branch_sampling=alive ;;
+    e7alive_*) run "e7_${1#e7alive_}_alive" --env "brax:${1#e7alive_}" $e7 --methods tdpo \
+      --option $e7_tdpo tdpo.branch_sampling=alive ;;
     # E2, the long-horizon leg (issue 17 item 1): every method at E2_STEPS env steps per seed
     # (default 2e8), Table 8's baseline settings; e2_leg+tdpo runs one method of it. E2_SEEDS
     # seeds from E2_FIRST_SEED (default 8 from 0): Brax PPO's seeds run one after another, so a
