@@ -278,6 +278,7 @@ def test_a_nan_policy_in_the_baseline_scorer_is_recorded_as_null_and_exits_3(
 
 @pytest.mark.parametrize("method", ["ppo", "rejax_ppo", "td3", "trpo"])
 def test_the_long_horizon_leg_takes_table_8_and_the_100hz_leg_does_not(method):
+    from tdpo_jax.baselines import sb3_trpo
     from tdpo_jax.baselines.settings import method_option_names, method_settings
 
     leg = method_settings(method, "leg", {})
@@ -290,7 +291,7 @@ def test_the_long_horizon_leg_takes_table_8_and_the_100hz_leg_does_not(method):
     sampling = {  # Table 8's sampling batch of 40000 steps per update
         "ppo": lambda s: s["unroll_length"] * s["batch_size"] * s["num_minibatches"],
         "rejax_ppo": lambda s: s["num_envs"] * s["num_steps"],
-        "trpo": lambda s: s["n_steps"] * 64,  # sb3_trpo's 64 envs
+        "trpo": lambda s: s["n_steps"] * sb3_trpo.DEFAULTS["n_envs"],
     }
     if method in sampling:
         assert sampling[method](leg) == 40000
