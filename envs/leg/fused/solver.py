@@ -163,8 +163,16 @@ def _exact_line_search(problem: Problem, qacc: tuple, search: tuple, xs: list) -
     probe = jnp.where(jnp.isfinite(hi), hi, lo + 1.0)
     d_lo = derivative(lo)
     rise = derivative(probe) - d_lo
-    root = lo - d_lo * (probe - lo) / jnp.where(rise > 0, rise, 1.0)
-    return jnp.clip(jnp.where((rise > 0) & (d_lo < 0), root, lo), lo, hi)
+    bracketed = (rise > 0) & (d_lo < 0)
+    # α = lo + t·(probe − lo), t = −d_lo / rise (clipped to 1 where hi is finite, against
+    # rounding), or lo off a bracket, written so that its LAST operation is the division: XLA
+    # copies cheap operations into each consumer but computes a division once, so α's three
+    # consumers (the new qacc) read it instead of each repeating the whole search (on a CPU that
+    # was ~¾ of a Newton iteration's arithmetic; the result is the same to rounding)
+    den = jnp.where(bracketed, rise, 1.0)
+    push = jnp.where(bracketed, -d_lo, 0.0)
+    push = jnp.where(jnp.isfinite(hi), jnp.minimum(push, den), push)
+    return (lo * den + push * (probe - lo)) / den
 
 
 def newton_iteration(problem: Problem, qacc: tuple) -> tuple:
