@@ -296,3 +296,18 @@ def test_the_long_horizon_leg_takes_table_8_and_the_100hz_leg_does_not(method):
     if method in sampling:
         assert sampling[method](leg) == 40000
     assert method_settings(method, "leg", {"batch_size": 7})["batch_size"] == 7  # overrides last
+
+
+def test_comparison_plot_scale_is_linear_on_a_narrow_range_and_symlog_across_decades(tmp_path):
+    from tdpo_jax.baselines.plot import payoff_scale, plot_comparison
+
+    def record(method, payoffs):
+        steps = [i * 1e6 for i in range(len(payoffs))]
+        return {"method": method, "curve_payoff": payoffs, "curve_env_steps": steps,
+                "curve_wall_s": steps}  # fmt: skip
+
+    leg = [record("tdpo", [-78.0, -70.0, -62.0]), record("tdpo", [-77.0, -69.0, -65.0])]
+    diverged = [record("tdpo", [-2.0, -1.0, -0.5]), record("ppo", [-3.0, -40.0, -60.0])]
+    assert payoff_scale(leg) == "linear"  # symlog would put no tick between −100 and −10
+    assert payoff_scale(diverged) == "symlog"
+    assert plot_comparison(leg, tmp_path / "leg.png", "leg").stat().st_size > 0

@@ -33,6 +33,15 @@ def _stack(records: list[dict[str, Any]], key: str) -> np.ndarray:
     return np.array([r[key][:length] for r in records], np.float64)
 
 
+def payoff_scale(records: list[dict[str, Any]]) -> str:
+    """"symlog" where the curves' payoffs span more than a decade in magnitude (a diverged
+    baseline, a spinning NLR pendulum at −60 beside payoffs near −1, would flatten the rest),
+    else "linear": the leg's payoffs, all between −80 and −60, would get no tick inside the
+    symlog decades."""
+    magnitudes = np.abs(np.concatenate([np.asarray(r["curve_payoff"], float) for r in records]))
+    return "symlog" if magnitudes.max() > 10 * max(magnitudes.min(), 1.0) else "linear"
+
+
 def plot_comparison(records: list[dict[str, Any]], path: Path, title: str) -> Path:
     """Payoff against env steps and against wall time, one line and band per method."""
     import matplotlib
@@ -54,9 +63,9 @@ def plot_comparison(records: list[dict[str, Any]], path: Path, title: str) -> Pa
             ax.fill_between(x, low, high, color=line.get_color(), alpha=0.2)
     ax_steps.set(xlabel="env steps per seed", ylabel="normalised discounted payoff")
     ax_wall.set(xlabel="wall time (s; vmapped seeds share one clock)", ylabel="payoff")
-    lowest = min(min(r["curve_payoff"]) for r in records)
+    scale = payoff_scale(records)
     for ax in (ax_steps, ax_wall):
-        if lowest < -50:  # a diverged baseline (a spinning NLR pendulum) would flatten the rest
+        if scale == "symlog":
             ax.set_yscale("symlog", linthresh=1.0)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="lower right")
