@@ -34,7 +34,7 @@ def _stack(records: list[dict[str, Any]], key: str) -> np.ndarray:
 
 
 def payoff_scale(records: list[dict[str, Any]]) -> str:
-    """ "symlog" where the curves' payoffs span more than a decade in magnitude (a diverged
+    """The payoff axis' scale: "symlog" where the curves' payoffs span more than a decade in magnitude (a diverged
     baseline, a spinning NLR pendulum at −60 beside payoffs near −1, would flatten the rest),
     else "linear": the leg's payoffs, all between −80 and −60, would get no tick inside the
     symlog decades."""
