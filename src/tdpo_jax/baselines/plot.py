@@ -34,10 +34,10 @@ def _stack(records: list[dict[str, Any]], key: str) -> np.ndarray:
 
 
 def payoff_scale(records: list[dict[str, Any]]) -> str:
-    """The payoff axis' scale: "symlog" where the curves' payoffs span more than a decade in magnitude (a diverged
-    baseline, a spinning NLR pendulum at −60 beside payoffs near −1, would flatten the rest),
-    else "linear": the leg's payoffs, all between −80 and −60, would get no tick inside the
-    symlog decades."""
+    """The payoff axis' scale: "symlog" where the curves' payoffs span more than a decade in
+    magnitude (a diverged baseline, a spinning NLR pendulum at −60 beside payoffs near −1, would
+    flatten the rest), else "linear": the leg's payoffs, all between −80 and −60, get no tick
+    inside the symlog decades."""
     magnitudes = np.abs(np.concatenate([np.asarray(r["curve_payoff"], float) for r in records]))
     return "symlog" if magnitudes.max() > 10 * max(magnitudes.min(), 1.0) else "linear"
 
