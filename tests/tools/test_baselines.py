@@ -310,4 +310,5 @@ def test_comparison_plot_scale_is_linear_on_a_narrow_range_and_symlog_across_dec
     diverged = [record("tdpo", [-2.0, -1.0, -0.5]), record("ppo", [-3.0, -40.0, -60.0])]
     assert payoff_scale(leg) == "linear"  # symlog would put no tick between −100 and −10
     assert payoff_scale(diverged) == "symlog"
+    assert payoff_scale([*leg, record("ppo", [-75.0, None, -1000.0])]) == "symlog"  # null skipped
     assert plot_comparison(leg, tmp_path / "leg.png", "leg").stat().st_size > 0

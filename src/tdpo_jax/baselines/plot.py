@@ -38,8 +38,9 @@ def payoff_scale(records: list[dict[str, Any]]) -> str:
     magnitude (a diverged baseline, a spinning NLR pendulum at −60 beside payoffs near −1, would
     flatten the rest), else "linear": the leg's payoffs, all between −80 and −60, get no tick
     inside the symlog decades."""
-    magnitudes = np.abs(np.concatenate([np.asarray(r["curve_payoff"], float) for r in records]))
-    return "symlog" if magnitudes.max() > 10 * max(magnitudes.min(), 1.0) else "linear"
+    payoffs = [np.asarray(r["curve_payoff"], float) for r in records]  # a null (NaN) is skipped
+    magnitudes = np.abs(np.concatenate(payoffs))
+    return "symlog" if np.nanmax(magnitudes) > 10 * max(np.nanmin(magnitudes), 1.0) else "linear"
 
 
 def plot_comparison(records: list[dict[str, Any]], path: Path, title: str) -> Path:
