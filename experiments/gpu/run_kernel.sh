@@ -15,17 +15,6 @@ stage() {
 }
 if [ $# -gt 0 ]; then stage "$@"; exit; fi
 GRAPHS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL
-# the shorter road first (cheap to measure): the scan as it is, then with XLA's while loops
-# captured as CUDA graphs (no host round trip per loop iteration), with the Newton loop as the
-# scan has it (6, fixed) and with early exit
-stage --tag scan --envs leg --sections raw --lanes 504 --variants
-XLA_FLAGS=$GRAPHS stage --tag graphs --envs leg --sections raw --lanes 504 --variants
-XLA_FLAGS=$GRAPHS stage --tag graphs_while --env-option fused_loop=while --envs leg \
-  --sections raw --lanes 504 --variants
-XLA_FLAGS=$GRAPHS stage --tag graphs --envs leg --sections iteration --methods scan
-XLA_FLAGS=$GRAPHS stage --tag graphs_while --env-option fused_loop=while --envs leg \
-  --sections iteration --methods scan
-stage --tag scan --envs leg --sections iteration --methods scan
 # one lane per thread (block = 32 × warps: no [B] vector replicated over warps) first, since the
 # first GPU runs (BENCHMARKS.md) found 32x4 slower than the scan with each warp doing all the
 # physics; t: the hidden layers on tensor cores (tf32x3) instead of float32 FMAs
@@ -35,3 +24,14 @@ XLA_FLAGS=$GRAPHS stage --tag graphs --envs pendulum --sections raw --lanes 504 
 stage --envs leg --sections compile --agree-variant 128x4t --short-agreement
 stage --envs leg --sections raw --lanes 4096 --variants 128x4t
 XLA_FLAGS=$GRAPHS stage --tag graphs --envs leg --sections raw --lanes 4096 --variants
+# the shorter road (measured once on 2026-12-24, BENCHMARKS.md; repeated here last, to confirm):
+# the scan as it is, then with XLA's while loops captured as CUDA graphs (no host round trip per
+# loop iteration), with the Newton loop as the scan has it (6, fixed) and with early exit
+stage --tag scan --envs leg --sections raw --lanes 504 --variants
+XLA_FLAGS=$GRAPHS stage --tag graphs --envs leg --sections raw --lanes 504 --variants
+XLA_FLAGS=$GRAPHS stage --tag graphs_while --env-option fused_loop=while --envs leg \
+  --sections raw --lanes 504 --variants
+XLA_FLAGS=$GRAPHS stage --tag graphs --envs leg --sections iteration --methods scan
+XLA_FLAGS=$GRAPHS stage --tag graphs_while --env-option fused_loop=while --envs leg \
+  --sections iteration --methods scan
+stage --tag scan --envs leg --sections iteration --methods scan
