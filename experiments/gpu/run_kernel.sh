@@ -7,14 +7,30 @@
 source "$(dirname "$0")/prelude.sh"
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
 DEADLINE=$((SECONDS + ${CAMPAIGN_DEADLINE:-540}))
-stage() {
+stage() {  # STAGE_CAP (s) bounds one stage (a compile that may not end)
   local left=$((DEADLINE - SECONDS))
   [ "$left" -gt 20 ] || return 0
+  [ -n "${STAGE_CAP:-}" ] && [ "$STAGE_CAP" -lt "$left" ] && left=$STAGE_CAP
   timeout "$left" python3 experiments/gpu/kernel_campaign.py --out "$OUT" "$@" 2>&1 | quiet \
     | tee -a "$OUT/kernel_campaign.log"
 }
 if [ $# -gt 0 ]; then stage "$@"; exit; fi
 GRAPHS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL
+if [ "${UNROLLED_FIRST:-1}" = 1 ]; then
+  # The Newton iterations written out (fused_loop=unrolled): no inner loop in the step at all.
+  # Its GPU compile did not finish in minutes before the single-division line search (f3097b1),
+  # when XLA copied each iteration's line search into three consumers (4^6 copies unrolled); on
+  # the CPU it now compiles in 3.7 s and runs 2.2x faster than the fixed loop. Each stage capped.
+  stage --tag scan --envs leg --sections raw --lanes 504 --variants
+  STAGE_CAP=240 stage --tag unrolled --env-option fused_loop=unrolled --envs leg --sections raw \
+    --lanes 504 4096 --variants
+  STAGE_CAP=240 stage --tag unrolled --env-option fused_loop=unrolled --envs leg \
+    --sections iteration --methods scan
+  stage --tag scan --envs leg --sections iteration --methods scan
+  XLA_FLAGS=$GRAPHS STAGE_CAP=240 stage --tag graphs_unrolled --env-option fused_loop=unrolled \
+    --envs leg --sections raw iteration --lanes 504 --variants --methods scan
+  [ "${UNROLLED_ONLY:-0}" = 1 ] && exit
+fi
 # one lane per thread (block = 32 × warps: no [B] vector replicated over warps) first, since the
 # first GPU runs (BENCHMARKS.md) found 32x4 slower than the scan with each warp doing all the
 # physics; t: the hidden layers on tensor cores (tf32x3) instead of float32 FMAs

@@ -295,6 +295,10 @@ def test_the_long_horizon_leg_takes_table_8_and_the_100hz_leg_does_not(method):
     }
     if method in sampling:
         assert sampling[method](leg) == 40000
+    if method in ("ppo", "rejax_ppo", "td3"):  # the GPU's latency-bound split: many envs
+        assert leg["num_envs"] == 320
+    if method == "td3":  # Tables 7-8: 100 gradient steps per 4000-step train interval
+        assert leg["num_epochs"] / leg["num_envs"] == 100 / 4000
     assert method_settings(method, "leg", {"batch_size": 7})["batch_size"] == 7  # overrides last
 
 

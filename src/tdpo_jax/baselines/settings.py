@@ -41,16 +41,24 @@ _TABLE3: dict[str, dict[str, tuple]] = {
 }
 # Table 8 (the long-horizon leg: 4 kHz, T = 8000): the horizon-scaled values. Its batches are per
 # worker (the paper's collective batch is × 144 workers); one process here takes the per-worker
-# sampling batch of 40000 steps per update (five episodes). Table 8 gives no optimisation batch
-# for PPO: four minibatches, as Tables 3 and 5. Entropy 0 for PPO on the leg (C.10.2; Brax's
+# sampling batch of 40000 steps per update (five episodes' worth). Table 8 gives no optimisation
+# batch for PPO: four minibatches, as Tables 3 and 5. Entropy 0 for PPO on the leg (C.10.2; Brax's
 # entropy_cost defaults to 1e-4, rejax's ent_coef to 0.01).
+# Our departure: each update's 40000 steps come from 320 envs × 125 steps, not from a few whole
+# episodes. A leg step is latency-bound on a GPU (~80 µs a batched step whatever the lane count,
+# BENCHMARKS.md), so 16 envs × 2500 steps would advance a seed ~20× slower for the same batch
+# (2·10⁸ steps ≈ 20 min a seed); the 125-step segments end in the critic's bootstrap (GAE), as
+# every PPO on long episodes does. TD3 gets the same 320 envs, and Table 7/8's update-to-data
+# ratio: 100 gradient steps per 4000-step train interval = num_epochs 8 / num_envs 320.
+_LEG_ENVS = 320
 _LEG_LONG: dict[str, dict[str, Any]] = {
     "ppo": {"discounting": 0.99975, "gae_lambda": 0.9995, "entropy_cost": 0.0,
-            # Brax: batch 16 × 4 minibatches sequences of 625 steps = 40000 steps per update
-            "num_envs": 16, "unroll_length": 625, "batch_size": 16, "num_minibatches": 4},
+            # Brax: batch 80 × 4 minibatches sequences of 125 steps = 40000 steps per update
+            "num_envs": _LEG_ENVS, "unroll_length": 125, "batch_size": 80, "num_minibatches": 4},
     "rejax_ppo": {"gamma": 0.99975, "gae_lambda": 0.9995, "ent_coef": 0.0,
-                  "num_envs": 16, "num_steps": 2500, "num_minibatches": 4},  # 16 × 2500 = 40000
-    "td3": {"gamma": 0.99975, "buffer_size": 2_000_000, "fill_buffer": 4000, "batch_size": 128},
+                  "num_envs": _LEG_ENVS, "num_steps": 125, "num_minibatches": 4},  # 320 × 125
+    "td3": {"gamma": 0.99975, "buffer_size": 2_000_000, "fill_buffer": 4000, "batch_size": 128,
+            "num_envs": _LEG_ENVS, "num_epochs": 8},
     "trpo": {"gamma": 0.99975, "gae_lambda": 0.9995, "n_steps": 625},  # × 64 envs = 40000
 }  # fmt: skip
 METHODS = ("tdpo", "ppo", "td3", "trpo", "rejax_ppo")
