@@ -16,11 +16,11 @@ stage() {  # STAGE_CAP (s) bounds one stage (a compile that may not end)
 }
 if [ $# -gt 0 ]; then stage "$@"; exit; fi
 GRAPHS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL
-if [ "${UNROLLED_FIRST:-1}" = 1 ]; then
+if [ "${UNROLLED_FIRST:-0}" = 1 ]; then
   # The Newton iterations written out (fused_loop=unrolled): no inner loop in the step at all.
-  # Its GPU compile did not finish in minutes before the single-division line search (f3097b1),
-  # when XLA copied each iteration's line search into three consumers (4^6 copies unrolled); on
-  # the CPU it now compiles in 3.7 s and runs 2.2x faster than the fixed loop. Each stage capped.
+  # Measured 2026-12-24 (BENCHMARKS.md): on the H100 the raw program did not compile within the
+  # 240 s cap even with the single-division line search (f3097b1), so it is off by default; a
+  # longer STAGE_CAP tells how long the compile takes. Each stage capped.
   stage --tag scan --envs leg --sections raw --lanes 504 --variants
   STAGE_CAP=240 stage --tag unrolled --env-option fused_loop=unrolled --envs leg --sections raw \
     --lanes 504 4096 --variants

@@ -316,3 +316,28 @@ def test_comparison_plot_scale_is_linear_on_a_narrow_range_and_symlog_across_dec
     assert payoff_scale(diverged) == "symlog"
     assert payoff_scale([*leg, record("ppo", [-75.0, None, -1000.0])]) == "symlog"  # null skipped
     assert plot_comparison(leg, tmp_path / "leg.png", "leg").stat().st_size > 0
+
+
+def test_comparison_plot_leaves_a_run_without_a_clock_off_the_wall_time_panel(
+    tmp_path, monkeypatch
+):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from tdpo_jax.baselines.plot import plot_comparison
+
+    kept = []
+    monkeypatch.setattr(plt, "close", kept.append)  # keep the figure to look at its axes
+    timed = {"method": "tdpo", "curve_payoff": [-80.0, -70.0], "curve_env_steps": [0.0, 1e6],
+             "curve_wall_s": [1.0, 9.0]}  # fmt: skip
+    from_log = {"method": "rejax_ppo", "curve_payoff": [-85.0, -90.0],
+                "curve_env_steps": [1e5, 1e6], "curve_wall_s": [float("nan")] * 2}  # fmt: skip
+    half = {**timed, "method": "ppo", "curve_wall_s": [2.0, float("nan")]}
+    plot_comparison([timed, from_log, half], tmp_path / "cmp.png", "leg")
+    ax_steps, ax_wall = kept[0].axes
+    labels = [line.get_label() for line in ax_steps.get_lines()]
+    assert labels == ["ppo (1 seeds)", "rejax_ppo (1 seeds)", "tdpo (1 seeds)"]
+    assert [line.get_label() for line in ax_wall.get_lines()] == ["tdpo (1 seeds)"]
+    np.testing.assert_allclose(ax_wall.get_lines()[0].get_xdata(), [1.0, 9.0])

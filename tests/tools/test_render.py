@@ -153,3 +153,28 @@ def test_an_episode_that_diverges_is_not_drawn():
     with pytest.raises(ValueError, match=r"diverged: theta is not finite from step 3 \(t = 0.15"):
         check_finite_episode(episode)
     check_finite_episode(episode._replace(signals={"theta": np.zeros(5)}))
+
+
+def test_cli_renders_a_baselines_policy_with_its_squash_and_scale(tmp_path, capsys):
+    from tdpo_jax.baselines.saved_policy import (
+        PolicyTransformEnv,
+        identity_transform,
+        save_transformed_policy,
+    )
+
+    env = envs.make("pendulum")
+    params = init_policy(jax.random.PRNGKey(0), 3, 1)
+    out = sorted(params)[-1]
+    params[out]["weight"] = params[out]["weight"] * 3000.0  # raw outputs far beyond ±1
+    transform = identity_transform(3, 1, 2.0)._replace(squash="tanh")
+    policy = tmp_path / "ppo_seed0.npz"
+    save_transformed_policy(policy, params, transform)
+    episode = record_episode(PolicyTransformEnv(env, transform), params, jax.random.PRNGKey(0), 40)
+    torque = episode.signals["torque"]
+    assert np.max(np.abs(torque)) <= 2.0 and np.max(np.abs(torque)) > 1.5  # 2·tanh(raw)
+    args = ["--env", "pendulum", "--policy", str(policy), "--duration", "2"]
+    render_cli.main([*args, "--strip", str(tmp_path / "p.png")])
+    assert json.loads(capsys.readouterr().out)["kind"] == "pendulum"
+    with pytest.raises(SystemExit) as exit_:
+        render_cli.main([*args, "--strip", str(tmp_path / "q.png"), "--policy-kind", "mlp"])
+    assert exit_.value.code == 2 and "pass --policy-kind transformed" in capsys.readouterr().err

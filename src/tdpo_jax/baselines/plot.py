@@ -57,11 +57,15 @@ def plot_comparison(records: list[dict[str, Any]], path: Path, title: str) -> Pa
         payoff = _stack(runs, "curve_payoff")
         mean, low, high = bootstrap_band(payoff)
         steps = _stack(runs, "curve_env_steps").mean(axis=0)
-        wall = _stack(runs, "curve_wall_s").mean(axis=0)
+        walls = _stack(runs, "curve_wall_s")
+        timed = np.all(np.isfinite(walls), axis=1)  # a run known only from its log has no clock
         label = f"{method} ({len(runs)} seeds)"
-        for ax, x in ((ax_steps, steps), (ax_wall, wall)):
-            line = ax.plot(x, mean, label=label)[0]
-            ax.fill_between(x, low, high, color=line.get_color(), alpha=0.2)
+        line = ax_steps.plot(steps, mean, label=label)[0]
+        ax_steps.fill_between(steps, low, high, color=line.get_color(), alpha=0.2)
+        if timed.any():
+            wall = walls[timed].mean(axis=0)
+            ax_wall.plot(wall, mean, label=label, color=line.get_color())
+            ax_wall.fill_between(wall, low, high, color=line.get_color(), alpha=0.2)
     ax_steps.set(xlabel="env steps per seed", ylabel="normalised discounted payoff")
     ax_wall.set(xlabel="wall time (s; vmapped seeds share one clock)", ylabel="payoff")
     scale = payoff_scale(records)

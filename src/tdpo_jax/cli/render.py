@@ -51,6 +51,9 @@ class RenderArgs:
     """Environment config overrides as KEY=VALUE (applied after the fixed drop's)."""
     x64: bool = False
     """Compute in float64."""
+    policy_kind: Literal["auto", "mlp", "transformed"] = "auto"
+    """As `tdpo_jax.evaluate`: 'mlp' our policy, 'transformed' a baseline's (its action
+    squash/scale and observation normalisation), 'auto' by the file's keys."""
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -68,8 +71,9 @@ def _run(args: RenderArgs) -> dict[str, Any]:
     import jax.numpy as jnp
 
     from tdpo_jax import envs
+    from tdpo_jax.evaluate import load_for_env
     from tdpo_jax.fields import check_seed
-    from tdpo_jax.policy import check_finite, check_policy_fits, load_policy
+    from tdpo_jax.policy import check_finite, check_policy_fits
     from tdpo_jax.render import (
         DROP_HEIGHT,
         check_drop,
@@ -95,7 +99,8 @@ def _run(args: RenderArgs) -> dict[str, Any]:
     if leg and not args.random_start:
         check_drop(env, height)
     check_seed(args.seed)
-    params = load_policy(args.policy, dtype=jnp.zeros(()).dtype)
+    params, env = load_for_env(args.policy, env, args.policy_kind)
+    params = jax.tree.map(lambda x: jnp.asarray(x, jnp.zeros(()).dtype), params)
     check_policy_fits(params, env.observation_size, env.action_size, args.env)
     check_finite(params, f"policy {str(args.policy)!r}")  # a NaN policy draws nothing true
     rate = control_rate(env)

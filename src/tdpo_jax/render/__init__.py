@@ -23,6 +23,7 @@ import numpy as np
 from brax.envs.base import Env, State
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
+from tdpo_jax.baselines.saved_policy import PolicyTransformEnv, squash_action
 from tdpo_jax.policy import Params
 from tdpo_jax.render.drawing import Episode, leg_geometry, leg_points
 from tdpo_jax.render.video import (
@@ -95,6 +96,8 @@ def record_episode(env: Env, params: Params, key: jax.Array, horizon: int) -> Ep
         return Episode("leg", time, signals, leg_geometry(env.mj_model))
     theta0 = np.asarray(env.reset(key).pipeline_state.theta, np.float64)
     theta = np.concatenate([[theta0], signals["theta"][:-1]])
+    if isinstance(env, PolicyTransformEnv):  # a baseline's raw output, as the env applies it
+        actions = squash_action(env.transform, actions)
     torque = np.asarray(actions, np.float64)[:, 0]
     return Episode("pendulum", steps * env.config.dt, {"theta": theta, "torque": torque},
                    env.config.l)  # fmt: skip
