@@ -12,7 +12,7 @@ from typing import Any, ClassVar
 
 from tdpo_jax.envs.validation import AT_LEAST_ONE, BOUNDS, INTERVAL, NON_NEGATIVE, POSITIVE
 
-FUSED_LOOPS = ("auto", "scan", "while", "unrolled")
+FUSED_LOOPS = ("auto", "scan", "scan2", "scan3", "while", "unrolled")
 # The full knee constraint range, also the knee's initial-state range (docs/leg.md#initial-states).
 KNEE_RANGE = (-2.705260340591211, -0.6108652381980153)
 
@@ -65,8 +65,9 @@ class LegConfig:
     # 6 converge from a cold start on all of 10,000 random contact states (5 miss 8 of them)
     fused_iterations: int = 6
     # fused physics: how the Newton iterations run (envs/leg/fused/solver.py `solve`): "scan"
-    # all of them in a fori_loop, "while" until converged, "unrolled" written out; "auto" is
-    # "while" on a CPU and "scan" on an accelerator (where a loop predicate is read back)
+    # all of them in a fori_loop ("scan2"/"scan3": 2/3 written out per trip), "while" until
+    # converged, "unrolled" written out; "auto" is "while" on a CPU and "scan" on an
+    # accelerator (where a loop predicate is read back)
     fused_loop: str = "auto"
     # MJX (physics="mjx") solver budget; docs/performance.md#leg-physics-timings says why.
     solver_iterations: int = 8  # mj opt.iterations (MuJoCo default 100)

@@ -16,6 +16,22 @@ stage() {  # STAGE_CAP (s) bounds one stage (a compile that may not end)
 }
 if [ $# -gt 0 ]; then stage "$@"; exit; fi
 GRAPHS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL
+if [ "${PARTIAL_UNROLL_FIRST:-1}" = 1 ]; then
+  # The Newton loop with 2 or 3 iterations written out per trip (fused_loop=scan2/scan3): fewer
+  # trips than the scan's 6, far less to compile than all 6 written out (which did not compile
+  # in 240 s). Not yet measured on a GPU; each stage capped.
+  stage --tag scan --envs leg --sections raw --lanes 504 --variants
+  for loop in scan2 scan3; do
+    STAGE_CAP=150 stage --tag $loop --env-option fused_loop=$loop --envs leg --sections raw \
+      --lanes 504 --variants
+  done
+  for loop in scan2 scan3; do
+    STAGE_CAP=150 stage --tag $loop --env-option fused_loop=$loop --envs leg \
+      --sections iteration --methods scan
+  done
+  stage --tag scan --envs leg --sections iteration --methods scan
+  [ "${PARTIAL_UNROLL_ONLY:-0}" = 1 ] && exit
+fi
 if [ "${UNROLLED_FIRST:-0}" = 1 ]; then
   # The Newton iterations written out (fused_loop=unrolled): no inner loop in the step at all.
   # Measured 2026-12-24 (BENCHMARKS.md): on the H100 the raw program did not compile within the

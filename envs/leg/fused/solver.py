@@ -200,13 +200,19 @@ def _zones(problem: Problem, qacc: tuple) -> tuple:
     return tuple(zones)
 
 
+# the fixed-count loops: iterations written out per fori_loop trip
+UNROLL_FACTORS = {"scan": 1, "scan2": 2, "scan3": 3}
+
+
 def solve(problem: Problem, qacc_warmstart: tuple, iterations: int, loop: str) -> tuple:
     """The constrained acceleration: MJX's warm start (the better of the previous solve's qacc
     and qacc_smooth), then Newton iterations, at most `iterations` of them.
 
     `loop`: "scan" runs all `iterations` in a `lax.fori_loop` of static trip count (one copy of
-    the iteration to compile; on a GPU no loop predicate is read back to the host); "unrolled"
-    writes them out (straight-line code; slow to compile on a GPU); "while" stops once no row
+    the iteration to compile; on a GPU no loop predicate is read back to the host); "scan2" and
+    "scan3" the same loop with 2 or 3 iterations written out per trip (fewer trips, more to
+    compile); "unrolled" writes them all out (straight-line code; slow to compile on a GPU,
+    BENCHMARKS.md); "while" stops once no row
     changes zone in an iteration (then the last Newton step was exact: it minimised the quadratic
     of that zone pattern and stayed in it, so it is the minimiser), which on a CPU, where a loop
     predicate costs nothing, skips the iterations that warm-started steps do not need."""
@@ -217,10 +223,14 @@ def solve(problem: Problem, qacc_warmstart: tuple, iterations: int, loop: str) -
         for _ in range(iterations):
             qacc = newton_iteration(problem, qacc)
         return qacc
-    if loop == "scan":
-        return jax.lax.fori_loop(0, iterations, lambda _, a: newton_iteration(problem, a), qacc)
+    if loop in UNROLL_FACTORS:
+        return jax.lax.fori_loop(0, iterations, lambda _, a: newton_iteration(problem, a), qacc,
+                                 unroll=UNROLL_FACTORS[loop])  # fmt: skip
     if loop != "while":
-        raise ValueError(f"loop must be 'scan', 'while' or 'unrolled', got {loop!r}")
+        raise ValueError(
+            f"loop must be one of {', '.join([*UNROLL_FACTORS, 'while', 'unrolled'])}, "
+            f"got {loop!r}"
+        )
 
     def body(carry: tuple) -> tuple:
         count, a, zones, converged = carry

@@ -162,3 +162,26 @@ def test_a_model_the_closed_form_does_not_describe_is_refused():
     elliptic.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     with pytest.raises(ValueError, match="pyramidal Newton"):
         fused_model(elliptic)
+
+
+@pytest.mark.parametrize("loop", ["scan2", "scan3", "while"])
+def test_every_newton_loop_runs_the_iterations_it_is_given(x64, loop):
+    # cold starts in contact, where each Newton iteration still moves qacc: for every count
+    # (odd ones too: a partly unrolled loop's remainder) the loop form equals the written-out
+    # iterations, and a count short of convergence differs from the next (so it can fail)
+    states = random_states(3)
+    index = np.flatnonzero(states["regime"] == "two")[:40]
+    fm = fused_model(physics.load_mj_model(LegConfig()))
+    args = [jnp.asarray(states[k][index]) for k in ("qpos", "qvel", "ctrl")]
+
+    def qacc(iterations, form):
+        def one(qpos, qvel, ctrl):
+            f = leg_fused.forward(fm, qpos, qvel, ctrl, jnp.zeros(3), iterations, form)
+            return jnp.stack(f.qacc)
+
+        return np.asarray(jax.jit(jax.vmap(one))(*args))
+
+    written_out = [qacc(n, "unrolled") for n in range(1, 6)]
+    for n, expected in enumerate(written_out, start=1):
+        np.testing.assert_allclose(qacc(n, loop), expected, rtol=1e-12, atol=1e-9)
+    assert np.max(np.abs(written_out[0] - written_out[1])) > 1e-3
