@@ -117,8 +117,10 @@ def main() -> None:
               f"{ci:>18} {row['final_best']:>8.2f}")  # fmt: skip
         if "at_baseline_budget" in row:
             at = row["at_baseline_budget"]
-            print(f"{'':<10} at {at['env_steps']:.4g} steps (nearest evaluation to the "
-                  f"baselines' budget): {at['mean']:.2f} ± {at['std']:.2f}")
+            print(
+                f"{'':<10} at {at['env_steps']:.4g} steps (nearest evaluation to the "
+                f"baselines' budget): {at['mean']:.2f} ± {at['std']:.2f}"
+            )
 
 
 if __name__ == "__main__":

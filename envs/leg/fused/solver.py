@@ -228,8 +228,7 @@ def solve(problem: Problem, qacc_warmstart: tuple, iterations: int, loop: str) -
                                  unroll=UNROLL_FACTORS[loop])  # fmt: skip
     if loop != "while":
         raise ValueError(
-            f"loop must be one of {', '.join([*UNROLL_FACTORS, 'while', 'unrolled'])}, "
-            f"got {loop!r}"
+            f"loop must be one of {', '.join([*UNROLL_FACTORS, 'while', 'unrolled'])}, got {loop!r}"
         )
 
     def body(carry: tuple) -> tuple:
