@@ -212,10 +212,10 @@ def solve(problem: Problem, qacc_warmstart: tuple, iterations: int, loop: str) -
     the iteration to compile; on a GPU no loop predicate is read back to the host); "scan2" and
     "scan3" the same loop with 2 or 3 iterations written out per trip (fewer trips, more to
     compile); "unrolled" writes them all out (straight-line code; slow to compile on a GPU,
-    BENCHMARKS.md); "while" stops once no row
-    changes zone in an iteration (then the last Newton step was exact: it minimised the quadratic
-    of that zone pattern and stayed in it, so it is the minimiser), which on a CPU, where a loop
-    predicate costs nothing, skips the iterations that warm-started steps do not need."""
+    BENCHMARKS.md); "while" stops once no row changes zone in an iteration (then the last Newton
+    step was exact: it minimised the quadratic of that zone pattern and stayed in it, so it is
+    the minimiser), which on a CPU, where a loop predicate costs nothing, skips the iterations
+    that warm-started steps do not need."""
     warm_better = total_cost(problem, qacc_warmstart) < total_cost(problem, problem.qacc_smooth)
     qacc = tuple(jnp.where(warm_better, w, s)
                  for w, s in zip(qacc_warmstart, problem.qacc_smooth, strict=True))  # fmt: skip

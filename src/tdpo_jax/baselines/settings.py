@@ -47,9 +47,10 @@ _TABLE3: dict[str, dict[str, tuple]] = {
 # Our departure: each update's 40000 steps come from 320 envs × 125 steps, not from a few whole
 # episodes. A leg step is latency-bound on a GPU (~80 µs a batched step whatever the lane count,
 # BENCHMARKS.md), so 16 envs × 2500 steps would advance a seed ~20× slower for the same batch
-# (2·10⁸ steps ≈ 20 min a seed); the 125-step segments end in the critic's bootstrap (GAE), as
-# every PPO on long episodes does. TD3 gets the same 320 envs, and Table 7/8's update-to-data
-# ratio: 100 gradient steps per 4000-step train interval = num_epochs 8 / num_envs 320.
+# (estimated: 2·10⁸ steps ≈ 20 min a seed; with 320 envs a Brax PPO seed took 212 s on an H100);
+# the 125-step segments end in the critic's bootstrap (GAE), as every PPO on long episodes does.
+# TD3 gets the same 320 envs, and Table 7/8's update-to-data ratio: 100 gradient steps per
+# 4000-step train interval = num_epochs 8 / num_envs 320.
 _LEG_ENVS = 320
 _LEG_LONG: dict[str, dict[str, Any]] = {
     "ppo": {"discounting": 0.99975, "gae_lambda": 0.9995, "entropy_cost": 0.0,
