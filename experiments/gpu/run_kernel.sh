@@ -16,6 +16,19 @@ stage() {  # STAGE_CAP (s) bounds one stage (a compile that may not end)
 }
 if [ $# -gt 0 ]; then stage "$@"; exit; fi
 GRAPHS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL
+profile() {  # experiments/gpu/step_profile.py, capped like a stage
+  local left=$((DEADLINE - SECONDS)); [ "$left" -gt 20 ] || return 0
+  [ "$left" -gt 150 ] && left=150
+  timeout "$left" python3 experiments/gpu/step_profile.py --out "$OUT" "$@" 2>&1 | quiet \
+    | tee -a "$OUT/step_profile.log"
+}
+if [ "${PROFILE_FIRST:-1}" = 1 ]; then
+  # what a scan step is made of on the device (kernels per step, busy time, gaps), before any
+  # more variants are timed: the default loop and the early exit, then with CUDA graphs
+  profile --loops scan while
+  XLA_FLAGS=$GRAPHS profile --loops scan while --tag graphs
+  profile --loops scan2 scan3
+fi
 if [ "${PARTIAL_UNROLL_FIRST:-1}" = 1 ]; then
   # The Newton loop with 2 or 3 iterations written out per trip (fused_loop=scan2/scan3): fewer
   # trips than the scan's 6, far less to compile than all 6 written out (which did not compile
