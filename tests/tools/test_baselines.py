@@ -341,3 +341,55 @@ def test_comparison_plot_leaves_a_run_without_a_clock_off_the_wall_time_panel(
     assert labels == ["ppo (1 seeds)", "rejax_ppo (1 seeds)", "tdpo (1 seeds)"]
     assert [line.get_label() for line in ax_wall.get_lines()] == ["tdpo (1 seeds)"]
     np.testing.assert_allclose(ax_wall.get_lines()[0].get_xdata(), [1.0, 9.0])
+
+
+def test_compare_plots_the_seeds_of_earlier_calls_into_the_same_directory(
+    tmp_path, monkeypatch, capsys
+):
+    # Brax PPO's seeds run a few per device call (--first-seed): each call's figure shows every
+    # run in --out of this env and budget, not only its own; other budgets and broken files not
+    from tdpo_jax import compare
+    from tdpo_jax.baselines import plot
+    from tdpo_jax.cli import compare as compare_cli
+
+    params = init_policy(jax.random.PRNGKey(0), 3, 1)
+
+    def fake_runs(method, env, args, spec, options):
+        return [
+            MethodRun(
+                method=method,
+                seed=seed,
+                env_steps=args.env_steps,
+                final_payoff=-1.0 - seed,
+                curve_env_steps=[0, args.env_steps],
+                curve_payoff=[-5.0, -1.0 - seed],
+                curve_wall_s=[0.0, 1.0],
+                wall_time_s=1.0,
+                params=params,
+                transform=None,
+                settings={},
+            )  # fmt: skip
+            for seed in range(args.first_seed, args.first_seed + args.seeds)
+        ]
+
+    plotted = []
+    monkeypatch.setattr(compare, "run_method", fake_runs)
+    monkeypatch.setattr(plot, "plot_comparison", lambda records, path, title: plotted.append(
+        sorted((r["method"], r["seed"]) for r in records)))  # fmt: skip
+    out = tmp_path / "e2"
+
+    def call(*extra):
+        compare_cli.main(["--env", "pendulum", "--methods", "ppo", "--out", str(out), *extra])
+
+    call("--seeds", "2", "--env-steps", "1000")
+    call("--seeds", "1", "--env-steps", "2000", "--first-seed", "2")  # another budget: apart
+    (out / "ppo_seed9.json").write_text("{not json")
+    call("--seeds", "2", "--env-steps", "1000", "--first-seed", "1")  # redoes seed 1
+    assert plotted == [
+        [("ppo", 0), ("ppo", 1)],
+        [("ppo", 2)],
+        [("ppo", 0), ("ppo", 1), ("ppo", 2)],
+    ]
+    printed = capsys.readouterr().out
+    assert "not plotted:" in printed and "ppo_seed9.json" in printed
+    assert "with 1 run(s) of earlier calls" in printed

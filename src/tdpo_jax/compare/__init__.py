@@ -9,7 +9,8 @@ each, and every policy is scored with the same metric: `tdpo_jax.evaluate`'s nor
 payoff of the greedy policy on `--episodes` fixed initial states (`--eval-seed`). Writes, under DIR,
 one `<method>_seed<k>.json` (method, seed, env_steps, final_payoff, the curve against env steps and
 wall time, settings) and `.npz` policy per method and seed, as each method finishes, and
-`comparison.png` (payoff against env steps and wall time, 1000-sample bootstrap bands).
+`comparison.png` (payoff against env steps and wall time, 1000-sample bootstrap bands) of every run
+in DIR with this env and budget, those of earlier calls included (seeds split over calls).
 Baselines need `pip install -e ".[baselines]"`.
 """
 
@@ -204,6 +205,25 @@ def plottable(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
     ]
 
 
+def earlier_runs(out: Path, records: list[dict[str, Any]], env: str, budget: int) -> list[dict]:
+    """The runs that earlier calls wrote into the same `out` for the same env and budget (a
+    method's seeds split over several calls, `--first-seed`), minus those this call redid; a
+    file that cannot be read is skipped with a message, not fatal after the training."""
+    redone = {(r["method"], r["seed"]) for r in records}
+    earlier = []
+    for path in sorted(out.glob("*_seed*.json")):
+        try:
+            record = json.loads(path.read_text())
+            key = (record["method"], record["seed"])
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            print(f"not plotted: {path} ({type(error).__name__}: {error})")
+            continue
+        same = record.get("env") == env and record.get("budget_env_steps") == budget
+        if same and key not in redone:
+            earlier.append(record)
+    return earlier
+
+
 def compare(
     args: CompareArgs, records: list[dict[str, Any]] | None = None, checked: tuple | None = None
 ) -> list[dict]:
@@ -242,7 +262,11 @@ def compare(
                 print(
                     f"{method} seed {run.seed}: the score is not finite (recorded as null) → {path}"
                 )
-    plot_comparison(plottable(records), args.out / "comparison.png", args.env)
+    # the figure shows every run of this env and budget in --out, earlier calls' seeds included
+    earlier = earlier_runs(args.out, records, args.env, args.env_steps)
+    plot_comparison(plottable(records + earlier), args.out / "comparison.png", args.env)
+    if earlier:
+        print(f"{args.out / 'comparison.png'}: with {len(earlier)} run(s) of earlier calls")
     if diverged:
         raise DivergedError(
             f"the simulation diverged while scoring {', '.join(diverged)} (a NaN or inf payoff, "
