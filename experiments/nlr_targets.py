@@ -33,6 +33,7 @@ from tdpo_jax.baselines.saved_policy import (  # noqa: E402
 )
 from tdpo_jax.policy import load_policy  # noqa: E402
 
+TARGET_KEYS = ("band_met", "offset_met", "amplitude_met")
 OFFSET_TOLERANCE_RAD = math.radians(5.0)
 STILL_STD_RAD = 0.02
 
@@ -45,6 +46,9 @@ class Args:
     """Initial states of the check (nlr_pendulum.evaluate's fixed set)."""
     json: Path = Path("experiments/results/nlr_targets.json")
     """Summary of every (dir, method) written here; figures go beside each dir's JSON."""
+    all_seeds: bool = False
+    """Check every seed, not only each method's best (the figure stays the best seed's), and
+    count per (dir, method) the seeds that meet each target."""
 
 
 def check(result: dict) -> dict:
@@ -64,15 +68,13 @@ def check(result: dict) -> dict:
     }
 
 
-def best_policy(directory: Path, method: str):
-    """(record, env it acts in, params) of the method's best seed in `directory`."""
-    records = [json.loads(p.read_text()) for p in directory.glob(f"{method}_seed*.json")]
-    record = max(records, key=lambda r: r["final_payoff"])
+def policy_of(record: dict):
+    """(env it acts in, params) of a compare record's saved policy."""
     env = envs.make(record["env"])
     if has_transform(record["policy"]):
         params, transform = load_transformed_policy(record["policy"])
-        return record, PolicyTransformEnv(env, transform), params
-    return record, env, load_policy(record["policy"])
+        return PolicyTransformEnv(env, transform), params
+    return env, load_policy(record["policy"])
 
 
 def main(args: Args) -> list[dict]:
@@ -80,20 +82,30 @@ def main(args: Args) -> list[dict]:
     for directory in args.dirs:
         methods = sorted({p.name.split("_seed")[0] for p in directory.glob("*_seed*.json")})
         for method in methods:
-            record, env, params = best_policy(directory, method)
-            result = evaluate(env, params, args.episodes)
-            figure = directory / f"best_{method}_trajectory.png"
-            title = f"{record['env']}: best {method} (seed {record['seed']})"
-            plot(result, figure, title)
-            row = {"dir": str(directory), "env": record["env"], "method": method,
-                   "seed": record["seed"], "figure": str(figure), **check(result)}  # fmt: skip
-            rows.append(row)
-            print(
-                f"{row['env']:>18} {method:>5} seed {row['seed']}: payoff {row['payoff']:+.3f} "
-                f"peak {row['peak_frequency_hz']:.2f} Hz band {row['band_met']} | offset "
-                f"{row['offset_rad']:.3f} {row['offset_met']} | std {row['std_rad']:.3f} "
-                f"{row['amplitude_met']}"
-            )
+            records = [json.loads(p.read_text()) for p in directory.glob(f"{method}_seed*.json")]
+            records.sort(key=lambda r: r["final_payoff"], reverse=True)  # the best seed first
+            checked = []
+            for rank, record in enumerate(records if args.all_seeds else records[:1]):
+                result = evaluate(*policy_of(record), args.episodes)
+                row = {"dir": str(directory), "env": record["env"], "method": method,
+                       "seed": record["seed"], "best": rank == 0, **check(result)}  # fmt: skip
+                if rank == 0:
+                    figure = directory / f"best_{method}_trajectory.png"
+                    plot(result, figure, f"{record['env']}: best {method} (seed {record['seed']})")
+                    row["figure"] = str(figure)
+                checked.append(row)
+                print(
+                    f"{row['env']:>18} {method:>5} seed {row['seed']}: payoff "
+                    f"{row['payoff']:+.3f} peak {row['peak_frequency_hz']:.2f} Hz band "
+                    f"{row['band_met']} | offset {row['offset_rad']:.3f} {row['offset_met']} | std "
+                    f"{row['std_rad']:.3f} {row['amplitude_met']}"
+                )
+            if args.all_seeds:
+                met = {key: sum(r[key] for r in checked) for key in TARGET_KEYS}
+                every = sum(all(r[key] for key in TARGET_KEYS) for r in checked)
+                counts = ", ".join(f"{key[:-4]} {n}" for key, n in met.items())
+                print(f"{'':>18} {method:>5}: of {len(checked)} seeds {counts}, all three {every}")
+            rows += checked
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(rows, indent=2) + "\n")
     return rows

@@ -28,11 +28,12 @@ e7_tdpo="tdpo.line_search=False tdpo.adaptive_exploration=False tdpo.wasserstein
   tdpo.trust_region_radius=1000 tdpo.init_exploration_std=0.1 tdpo.num_pairs=64"
 stage() {
   case $1 in
-    e1_v1_long) run e1_v1_long --env pendulum_nlr_v1 --methods tdpo --seeds 8 --env-steps 20000000 --num-evals 20 ;;
+    # E1_SEEDS: seeds of the TDPO-only E1 stages (default 8; the issue's full E1 is 25)
+    e1_v1_long) run e1_v1_long --env pendulum_nlr_v1 --methods tdpo --seeds "${E1_SEEDS:-8}" --env-steps 20000000 --num-evals 20 ;;
     e1_v1) run e1_v1 --env pendulum_nlr_v1 $all --env-steps 300000 ;;
     e1_v1_trpo) run e1_v1 --env pendulum_nlr_v1 $all --methods trpo --env-steps 300000 ;;  # e1_v1's TRPO
     e1_v[2-8]_long|e1_base_long) local v=${1#e1_}; v=${v%_long}; [ "$v" = base ] && v=nlr || v=nlr_$v
-      run "$1" --env "pendulum_$v" --methods tdpo --seeds 8 --env-steps 20000000 --num-evals 10 ;;
+      run "$1" --env "pendulum_$v" --methods tdpo --seeds "${E1_SEEDS:-8}" --env-steps 20000000 --num-evals 10 ;;
     e6_none) run e6_none --env pendulum $all --env-steps 200000 ;;
     e6_[0-9]*) run "$1" --env "pendulum_nonlocal_${1#e6_}" $all --env-steps 200000 ;;
     e5_[0-9]) run "$1" --env "pendulum_delay_${1#e5_}" $all --env-steps 200000 ;;
