@@ -69,7 +69,7 @@ def summarise(events: list[dict], steps: int) -> dict:
     for e in events:
         by_name[e["name"]] += e["dur"]
         counts[e["name"]] += 1
-    copies = [e for e in events if "memcpy" in e["name"].lower() or "copy" in e["name"].lower()]
+    copies = [e for e in events if "copy" in e["name"].lower()]  # memcpy and XLA's copies
     return {
         "events": len(events),
         "kernels_per_step": len(events) / steps,

@@ -99,8 +99,7 @@ def _run(args: RenderArgs) -> dict[str, Any]:
     if leg and not args.random_start:
         check_drop(env, height)
     check_seed(args.seed)
-    params, env = load_for_env(args.policy, env, args.policy_kind)
-    params = jax.tree.map(lambda x: jnp.asarray(x, jnp.zeros(()).dtype), params)
+    params, env = load_for_env(args.policy, env, args.policy_kind, dtype=jnp.zeros(()).dtype)
     check_policy_fits(params, env.observation_size, env.action_size, args.env)
     check_finite(params, f"policy {str(args.policy)!r}")  # a NaN policy draws nothing true
     rate = control_rate(env)

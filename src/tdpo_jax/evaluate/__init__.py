@@ -148,10 +148,13 @@ def _generic_figure(plt: Any, time: np.ndarray, obs: np.ndarray, actions, reward
     return fig
 
 
-def load_for_env(path: str | Path, env: Env, kind: str = "auto") -> tuple[Params, Env]:
+def load_for_env(
+    path: str | Path, env: Env, kind: str = "auto", dtype: Any = None
+) -> tuple[Params, Env]:
     """A saved policy's MLP and the env it acts in: ours as it is ('mlp'), or a baseline's with
     its action squash/scale and observation normalisation wrapped around the env
-    ('transformed', `tdpo_jax.baselines.saved_policy`); 'auto' picks by the file's keys.
+    ('transformed', `tdpo_jax.baselines.saved_policy`); 'auto' picks by the file's keys. `dtype`:
+    the parameters' (None: as saved).
 
     Raises:
       ValueError: a baseline's file read as 'mlp', or an unknown kind.
@@ -164,8 +167,8 @@ def load_for_env(path: str | Path, env: Env, kind: str = "auto") -> tuple[Params
     if kind == "mlp" and transformed:
         raise ValueError(f"{path} is a baseline's policy: pass --policy-kind transformed")
     if kind == "mlp":
-        return load_policy(path), env
+        return load_policy(path, dtype), env
     if kind != "transformed":
         raise ValueError(f"policy kind must be 'auto', 'mlp' or 'transformed', got {kind!r}")
-    params, transform = saved_policy.load_transformed_policy(path)
+    params, transform = saved_policy.load_transformed_policy(path, dtype)
     return params, saved_policy.PolicyTransformEnv(env, transform)
