@@ -16,4 +16,4 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT
 git rev-parse HEAD 2>/dev/null | tee "$OUT/commit.txt"
 python3 -c "import jax, mujoco; print('jax', jax.__version__, 'mujoco', mujoco.__version__)" \
   | tee -a "$OUT/nvidia_smi.txt"
-quiet() { grep -v -i 'warp'; }  # mujoco.mjx's "Failed to import warp" lines
+quiet() { grep --line-buffered -v -i 'warp'; }  # mujoco.mjx's "Failed to import warp" lines

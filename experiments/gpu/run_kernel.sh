@@ -32,17 +32,20 @@ fi
 if [ "${PARTIAL_UNROLL_FIRST:-1}" = 1 ]; then
   # The Newton loop with 2 or 3 iterations written out per trip (fused_loop=scan2/scan3): fewer
   # trips than the scan's 6, far less to compile than all 6 written out (which did not compile
-  # in 240 s). Not yet measured on a GPU; each stage capped.
-  stage --tag scan --envs leg --sections raw --lanes 504 --variants
-  for loop in scan2 scan3; do
-    STAGE_CAP=150 stage --tag $loop --env-option fused_loop=$loop --envs leg --sections raw \
-      --lanes 504 --variants
-  done
-  for loop in scan2 scan3; do
-    STAGE_CAP=150 stage --tag $loop --env-option fused_loop=$loop --envs leg \
-      --sections iteration --methods scan
-  done
+  # in 240 s). First measured 2026-12-24 on an H200 (BENCHMARKS.md: raw step 96.9 / 64.4 / 57.0
+  # µs for scan / scan2 / scan3); here the iteration of scan3 against the scan's in one call,
+  # then the raw step at both lane counts and with CUDA graphs. Each stage capped.
   stage --tag scan --envs leg --sections iteration --methods scan
+  STAGE_CAP=150 stage --tag scan3 --env-option fused_loop=scan3 --envs leg \
+    --sections iteration --methods scan
+  for loop in scan scan3; do
+    STAGE_CAP=150 stage --tag $loop --env-option fused_loop=$loop --envs leg --sections raw \
+      --lanes 504 4096 --variants
+  done
+  XLA_FLAGS=$GRAPHS STAGE_CAP=150 stage --tag graphs_scan3 --env-option fused_loop=scan3 \
+    --envs leg --sections raw --lanes 504 --variants
+  XLA_FLAGS=$GRAPHS STAGE_CAP=150 stage --tag graphs_scan3 --env-option fused_loop=scan3 \
+    --envs leg --sections iteration --methods scan
   [ "${PARTIAL_UNROLL_ONLY:-0}" = 1 ] && exit
 fi
 if [ "${UNROLLED_FIRST:-0}" = 1 ]; then
