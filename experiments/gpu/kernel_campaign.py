@@ -11,7 +11,7 @@ Sections (each a JSON entry under its name):
     batched step = call time / T;
   iteration_<env>: one reference TDPO iteration (make_iteration, jitted), scan vs kernel: compile
     and median time;
-  seeds_<env>: S seeds vmapped (kernel): env steps/s against one seed's.
+  seeds_<env>: S seeds vmapped (the first of --methods): env steps/s against one seed's.
 `--tag` suffixes every entry's name (e.g. a run under other XLA_FLAGS, which each entry records);
 `--env-option KEY=VALUE` passes env settings (e.g. fused_loop=while for the leg).
 """
@@ -216,8 +216,8 @@ def main() -> None:
                 entry[f"{method}_params"] = [float(jnp.sum(x)) for x in jax.tree.leaves(new.params)]
                 save(f"iteration_{name}", entry)
         if "seeds" in args.sections:
-            seeds = 8
-            overrides = {"rollout": "kernel"}
+            seeds, method = 8, args.methods[0]  # the rollout of the first of --methods
+            overrides = {"rollout": method}
             if small:
                 overrides.update(horizon=horizon, num_pairs=16, line_search_states=4)
             cfg, hp = for_env(env, **overrides)
@@ -227,9 +227,10 @@ def main() -> None:
             )
             many = jax.jit(jax.vmap(iteration, in_axes=(0, None)))
             _, first, run = timed(many, states, hp)
-            one_s = results.get(tagged(f"iteration_{name}"), {}).get("kernel_iteration_s")
+            one_s = results.get(tagged(f"iteration_{name}"), {}).get(f"{method}_iteration_s")
             entry = {
                 "seeds": seeds,
+                "rollout": method,
                 "compile_s": first - run,
                 "iteration_s": run,
                 "env_steps_per_s": seeds * steps_per_iteration(cfg, env.action_size) / run,
