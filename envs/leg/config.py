@@ -66,8 +66,8 @@ class LegConfig:
     fused_iterations: int = 6
     # fused physics: how the Newton iterations run (envs/leg/fused/solver.py `solve`): "scan"
     # all of them in a fori_loop ("scan2"/"scan3": 2/3 written out per trip), "while" until
-    # converged, "unrolled" written out; "auto" is "while" on a CPU and "scan" on an
-    # accelerator (where a loop predicate is read back)
+    # converged, "unrolled" written out; "auto" is "while" on a CPU and "scan3" on an
+    # accelerator (where a loop predicate is read back and every loop trip costs launches)
     fused_loop: str = "auto"
     # MJX (physics="mjx") solver budget; docs/performance.md#leg-physics-timings says why.
     solver_iterations: int = 8  # mj opt.iterations (MuJoCo default 100)

@@ -260,10 +260,12 @@ def end_distances(fm: FusedModel, kin: Kinematics) -> tuple:
 
 def resolve_loop(loop: str) -> str:
     """LegConfig.fused_loop with "auto" resolved for JAX's default backend: "while" on a CPU,
-    where the early exit is free, "scan" elsewhere (a GPU would read every iteration's loop
-    predicate back to the host)."""
+    where the early exit is free, "scan3" elsewhere: a GPU would read every iteration's loop
+    predicate back to the host, and each trip of a static loop costs launch latency of its own,
+    so the six iterations run as two trips of three (on an H200, BENCHMARKS.md: a reference
+    iteration 0.885 s against 1.138 s with one iteration per trip, in one run)."""
     if loop == "auto":
-        return "while" if jax.default_backend() == "cpu" else "scan"
+        return "while" if jax.default_backend() == "cpu" else "scan3"
     return loop
 
 

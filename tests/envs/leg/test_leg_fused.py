@@ -185,3 +185,16 @@ def test_every_newton_loop_runs_the_iterations_it_is_given(x64, loop):
     for n, expected in enumerate(written_out, start=1):
         np.testing.assert_allclose(qacc(n, loop), expected, rtol=1e-12, atol=1e-9)
     assert np.max(np.abs(written_out[0] - written_out[1])) > 1e-3
+
+
+@pytest.mark.parametrize(
+    ("backend", "expected"), [("cpu", "while"), ("gpu", "scan3"), ("tpu", "scan3")]
+)
+def test_auto_picks_the_early_exit_on_a_cpu_and_three_iterations_a_trip_elsewhere(
+    monkeypatch, backend, expected
+):
+    # BENCHMARKS.md: the early exit is free on a CPU; on a GPU two trips of three iterations beat
+    # six trips of one (an iteration 0.885 s against 1.138 s); an explicit loop is kept as given
+    monkeypatch.setattr(leg_fused.jax, "default_backend", lambda: backend)
+    assert leg_fused.resolve_loop("auto") == expected
+    assert leg_fused.resolve_loop("scan") == "scan"
