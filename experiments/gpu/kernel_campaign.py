@@ -62,7 +62,7 @@ def policy_for(env, scale: float = 1.0):
     return params
 
 
-def scan_fn(env, params, horizon, window):
+def scan_fn(env, params, horizon, window, unroll=1):
     def run(keys, times, offsets):
         return jax.vmap(
             lambda k, t, o: rollout(
@@ -74,6 +74,7 @@ def scan_fn(env, params, horizon, window):
                 branch_time=t,
                 offset=o,
                 window=window,
+                unroll=unroll,
             )  # fmt: skip
         )(keys, times, offsets)
 
@@ -143,6 +144,8 @@ def main() -> None:
                         help="compile section: only the 200-step agreement")  # fmt: skip
     parser.add_argument("--tag", default="", help="suffix of every entry's name")
     parser.add_argument("--env-option", nargs="*", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--scan-unroll", type=int, default=1,
+                        help="time steps per scan trip (TDPOConfig.scan_unroll)")  # fmt: skip
     args = parser.parse_args()
     results, save_entry = results_file(Path(args.out) / "kernel_campaign.json")
     env_options = parse_env_options(args.env_option)
@@ -152,8 +155,8 @@ def main() -> None:
         return f"{name}_{args.tag}" if args.tag else name
 
     def save(name, value):
-        save_entry(tagged(name),
-                   {**value, "xla_flags": flags, "env_options": env_options})  # fmt: skip
+        save_entry(tagged(name), {**value, "xla_flags": flags, "env_options": env_options,
+                                  "scan_unroll": args.scan_unroll})  # fmt: skip
 
     small = args.small
     for name in args.envs:
@@ -189,7 +192,8 @@ def main() -> None:
             for lanes in (64,) if small else args.lanes:
                 inputs = batch_inputs(env, lanes, horizon, window)
                 entry = {"horizon": horizon}
-                _, first, run = timed(scan_fn(env, params, horizon, window), *inputs)
+                _, first, run = timed(scan_fn(env, params, horizon, window, args.scan_unroll),
+                                      *inputs)  # fmt: skip
                 entry["scan_us_per_step"] = 1e6 * run / horizon
                 entry["scan_compile_s"] = first - run
                 save(f"raw_{name}_{lanes}", entry)
@@ -203,6 +207,8 @@ def main() -> None:
             entry = {}
             for method in args.methods:
                 overrides = {"rollout": method}
+                if method == "scan":
+                    overrides["scan_unroll"] = args.scan_unroll
                 if small:
                     overrides.update(horizon=horizon, num_pairs=16, line_search_states=4)
                 cfg, hp = for_env(env, **overrides)
@@ -218,6 +224,8 @@ def main() -> None:
         if "seeds" in args.sections:
             seeds, method = 8, args.methods[0]  # the rollout of the first of --methods
             overrides = {"rollout": method}
+            if method == "scan":
+                overrides["scan_unroll"] = args.scan_unroll
             if small:
                 overrides.update(horizon=horizon, num_pairs=16, line_search_states=4)
             cfg, hp = for_env(env, **overrides)

@@ -7,34 +7,47 @@
 source "$(dirname "$0")/prelude.sh"
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
 DEADLINE=$((SECONDS + ${CAMPAIGN_DEADLINE:-540}))
-stage() {  # STAGE_CAP (s) bounds one stage (a compile that may not end)
-  local left=$((DEADLINE - SECONDS))
+capped() {  # SCRIPT LOG ARGS...: one measurement, bounded by the deadline and STAGE_CAP (s)
+  local script=$1 log=$2 left=$((DEADLINE - SECONDS)); shift 2
   [ "$left" -gt 20 ] || return 0
   [ -n "${STAGE_CAP:-}" ] && [ "$STAGE_CAP" -lt "$left" ] && left=$STAGE_CAP
-  timeout "$left" python3 experiments/gpu/kernel_campaign.py --out "$OUT" "$@" 2>&1 | quiet \
-    | tee -a "$OUT/kernel_campaign.log"
+  timeout "$left" python3 "experiments/gpu/$script" --out "$OUT" "$@" 2>&1 | quiet \
+    | tee -a "$OUT/$log"
 }
+stage() { capped kernel_campaign.py kernel_campaign.log "$@"; }  # a compile that may not end
+profile() { STAGE_CAP=${STAGE_CAP:-150} capped step_profile.py step_profile.log "$@"; }
 if [ $# -gt 0 ]; then stage "$@"; exit; fi
 GRAPHS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL
-profile() {  # experiments/gpu/step_profile.py, capped like a stage
-  local left=$((DEADLINE - SECONDS)); [ "$left" -gt 20 ] || return 0
-  [ "$left" -gt 150 ] && left=150
-  timeout "$left" python3 experiments/gpu/step_profile.py --out "$OUT" "$@" 2>&1 | quiet \
-    | tee -a "$OUT/step_profile.log"
-}
-if [ "${PROFILE_FIRST:-1}" = 1 ]; then
-  # what a scan step is made of on the device (kernels per step, busy time, gaps), before any
-  # more variants are timed: the default loop and the early exit, then with CUDA graphs
+if [ "${TIME_UNROLL_FIRST:-1}" = 1 ]; then
+  # The rollout's time loop with 2 or 4 steps written out per trip (TDPOConfig.scan_unroll), on
+  # the default scan3 physics: the profile of 2026-12-24 (BENCHMARKS.md) found 9 copies of
+  # loop-carried buffers per step and launches per loop trip; fewer trips of the time loop may
+  # halve both. The profile first (kernels and copies per step), then raw steps and iterations
+  # against one step a trip in the same call. Not yet measured on a GPU; each stage capped.
+  profile --loops scan3 --scan-unroll 2 --tag unroll2
+  for unroll in 1 2 4; do
+    STAGE_CAP=150 stage --tag scan3_unroll$unroll --env-option fused_loop=scan3 \
+      --scan-unroll $unroll --envs leg --sections raw --lanes 504 --variants
+  done
+  for unroll in 1 2; do
+    STAGE_CAP=180 stage --tag scan3_unroll$unroll --env-option fused_loop=scan3 \
+      --scan-unroll $unroll --envs leg --sections iteration --methods scan
+  done
+  [ "${TIME_UNROLL_ONLY:-0}" = 1 ] && exit
+fi
+if [ "${PROFILE_FIRST:-0}" = 1 ]; then
+  # what a scan step is made of on the device (kernels per step, busy time, gaps; measured on
+  # 2026-12-24, BENCHMARKS.md): the fixed loop and the early exit, then with CUDA graphs
   profile --loops scan while
   XLA_FLAGS=$GRAPHS profile --loops scan while --tag graphs
   profile --loops scan2 scan3
 fi
-if [ "${PARTIAL_UNROLL_FIRST:-1}" = 1 ]; then
+if [ "${PARTIAL_UNROLL_FIRST:-0}" = 1 ]; then
   # The Newton loop with 2 or 3 iterations written out per trip (fused_loop=scan2/scan3): fewer
   # trips than the scan's 6, far less to compile than all 6 written out (which did not compile
-  # in 240 s). First measured 2026-12-24 on an H200 (BENCHMARKS.md: raw step 96.9 / 64.4 / 57.0
-  # µs for scan / scan2 / scan3); here the iteration of scan3 against the scan's in one call,
-  # then the raw step at both lane counts and with CUDA graphs. Each stage capped.
+  # in 240 s). Measured 2026-12-24 on an H200 (BENCHMARKS.md: scan3 is the accelerator default
+  # since): the iteration of scan3 against the scan's in one call, then the raw step at both
+  # lane counts and with CUDA graphs. Each stage capped.
   stage --tag scan --envs leg --sections iteration --methods scan
   STAGE_CAP=150 stage --tag scan3 --env-option fused_loop=scan3 --envs leg \
     --sections iteration --methods scan

@@ -91,13 +91,14 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--loops", nargs="+", default=["scan", "scan2", "scan3", "while"])
     parser.add_argument("--tag", default="", help="suffix of every entry's name")
+    parser.add_argument("--scan-unroll", type=int, default=1, help="time steps per scan trip")
     args = parser.parse_args()
     _, save = results_file(Path(args.out) / "step_profile.json")
     flags = os.environ.get("XLA_FLAGS", "")
     for loop in args.loops:
         env = envs.make("leg", fused_loop=loop)
         config, _ = for_env(env)
-        fn = scan_fn(env, policy_for(env, 3000.0), args.steps, config.window)
+        fn = scan_fn(env, policy_for(env, 3000.0), args.steps, config.window, args.scan_unroll)
         inputs = batch_inputs(env, args.lanes, args.steps, config.window)
         where = "none"
         try:
@@ -107,7 +108,7 @@ def main() -> None:
             entry = {"error": f"{type(error).__name__}: {error}"[:300]}
         name = f"profile_{loop}" + (f"_{args.tag}" if args.tag else "")
         save(name, {**entry, "found_in": where, "lanes": args.lanes, "steps": args.steps,
-                    "xla_flags": flags})  # fmt: skip
+                    "xla_flags": flags, "scan_unroll": args.scan_unroll})  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -80,6 +80,10 @@ class TDPOConfig:
     Brax env, any device); 'kernel', one Pallas kernel that keeps all T steps on the device
     (`rollout_kernel`: envs with a lane model, i.e. the leg with fused physics and the pendulum
     family; Triton on a GPU, interpreted through XLA on a CPU, where it is no faster)."""
+    scan_unroll: int = 1
+    """Time steps written out per trip of the scan's time loop (rollout='scan' only; the same
+    results): fewer loop trips, each with its own launches and carry copies on a GPU, for a
+    longer compile. 1: one step a trip."""
     rollout_block: int = 32
     """Lanes per program of the rollout kernel (a power of 2, ≥ 16); rollout='kernel' only."""
     lane_devices: int = 1
@@ -196,6 +200,10 @@ def validate_config(config: TDPOConfig) -> None:
         ),
         "line_search_num_coefs": (lambda v: v >= 2, "≥ 2 (the smallest set is {1, 0})"),
         "line_search_states": (lambda v: v >= 1, "≥ 1"),
+        "scan_unroll": (
+            lambda v: v >= 1 and (v == 1 or config.rollout == "scan"),
+            "an integer ≥ 1, and 1 with rollout='kernel' (its time loop is the kernel's own)",
+        ),
         "rollout_block": (
             lambda v: v >= 16 and v & (v - 1) == 0,
             "a power of 2 ≥ 16 (lanes per program of the rollout kernel)",

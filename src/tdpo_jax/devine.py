@@ -160,6 +160,7 @@ def sample(
             offset=offset,
             window=window,
             payoff_discount=config.payoff_discount,
+            unroll=config.scan_unroll,
         )
 
     if config.rollout == "kernel":

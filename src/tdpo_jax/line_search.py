@@ -63,7 +63,12 @@ def line_search(
     def score(coef: jax.Array, reset_key: jax.Array) -> jax.Array:
         candidate = unravel(flat + coef * step_scale * direction)
         result = rollout(
-            env, candidate, reset_key, horizon=config.horizon, discount=hparams.discount
+            env,
+            candidate,
+            reset_key,
+            horizon=config.horizon,
+            discount=hparams.discount,
+            unroll=config.scan_unroll,
         )
         return result.discounted_return
 

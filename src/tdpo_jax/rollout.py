@@ -50,6 +50,7 @@ def rollout(
     offset: jax.Array | None = None,
     window: int = 0,
     payoff_discount: jax.Array | float | None = None,
+    unroll: int = 1,
 ) -> RolloutResult:
     """Rolls out μ_θ for `horizon` steps from `env.reset(reset_key)`.
 
@@ -66,6 +67,9 @@ def rollout(
       window: L, static length of the perturbation window and of the recorded window.
       payoff_discount: γ_p of `discounted_return` when the env's payoff metric uses another γ
         than training (None: `discount`); `branch_return` always uses `discount`.
+      unroll: time steps written out per trip of the scan (static; the same result): on a GPU
+        every loop trip costs launches and copies of the carry of its own, so fewer trips can
+        be faster at the price of a longer compile (TDPOConfig.scan_unroll).
     Returns:
       A `RolloutResult`.
     """
@@ -121,7 +125,7 @@ def rollout(
         )
         return new, None
 
-    carry, _ = jax.lax.scan(step, carry, jnp.arange(horizon, dtype=jnp.int32))
+    carry, _ = jax.lax.scan(step, carry, jnp.arange(horizon, dtype=jnp.int32), unroll=unroll)
     per_branch = (carry.branch_return, carry.window_obs, carry.window_actions)
     if branch_time.ndim == 0:  # one branch: no K axis
         per_branch = tuple(x[0] for x in per_branch)
