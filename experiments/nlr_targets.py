@@ -8,8 +8,8 @@ seed by final payoff, rolls it out from fixed initial states (`nlr_pendulum.eval
     above 0.02 rad (a still pendulum meets "at most" trivially, so it does not count);
 then plots the best policy's signals in time and frequency with the targets marked.
 
-    python experiments/nlr_targets.py experiments/results/compare/e1_v1 [more dirs] \\
-        --json experiments/results/nlr_targets.json
+    python experiments/nlr_targets.py --dirs experiments/results/compare/e1_v1 [more dirs] \\
+        --json experiments/results/nlr_targets.json [--all-seeds]
 """
 
 from __future__ import annotations
