@@ -26,12 +26,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from nlr_pendulum import evaluate, plot  # noqa: E402
 
 from tdpo_jax import envs  # noqa: E402
-from tdpo_jax.baselines.saved_policy import (  # noqa: E402
-    PolicyTransformEnv,
-    has_transform,
-    load_transformed_policy,
-)
-from tdpo_jax.policy import load_policy  # noqa: E402
+from tdpo_jax.evaluate import load_for_env  # noqa: E402
 
 TARGET_KEYS = ("band_met", "offset_met", "amplitude_met")
 OFFSET_TOLERANCE_RAD = math.radians(5.0)
@@ -68,15 +63,6 @@ def check(result: dict) -> dict:
     }
 
 
-def policy_of(record: dict):
-    """(env it acts in, params) of a compare record's saved policy."""
-    env = envs.make(record["env"])
-    if has_transform(record["policy"]):
-        params, transform = load_transformed_policy(record["policy"])
-        return PolicyTransformEnv(env, transform), params
-    return env, load_policy(record["policy"])
-
-
 def main(args: Args) -> list[dict]:
     rows = []
     for directory in args.dirs:
@@ -86,7 +72,9 @@ def main(args: Args) -> list[dict]:
             records.sort(key=lambda r: r["final_payoff"], reverse=True)  # the best seed first
             checked = []
             for rank, record in enumerate(records if args.all_seeds else records[:1]):
-                result = evaluate(*policy_of(record), args.episodes)
+                # ours as saved, a baseline's with its squash/scale around the env
+                params, env = load_for_env(record["policy"], envs.make(record["env"]))
+                result = evaluate(env, params, args.episodes)
                 row = {"dir": str(directory), "env": record["env"], "method": method,
                        "seed": record["seed"], "best": rank == 0, **check(result)}  # fmt: skip
                 if rank == 0:

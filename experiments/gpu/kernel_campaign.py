@@ -159,6 +159,16 @@ def main() -> None:
                                   "scan_unroll": args.scan_unroll})  # fmt: skip
 
     small = args.small
+
+    def config_overrides(method, horizon):
+        """TDPO settings of an iteration with `method`'s rollouts (toy sizes with --small)."""
+        overrides = {"rollout": method}
+        if method == "scan":
+            overrides["scan_unroll"] = args.scan_unroll
+        if small:
+            overrides.update(horizon=horizon, num_pairs=16, line_search_states=4)
+        return overrides
+
     for name in args.envs:
         env = envs.make(name, **env_options)
         config, _ = for_env(env)
@@ -206,12 +216,7 @@ def main() -> None:
         if "iteration" in args.sections:
             entry = {}
             for method in args.methods:
-                overrides = {"rollout": method}
-                if method == "scan":
-                    overrides["scan_unroll"] = args.scan_unroll
-                if small:
-                    overrides.update(horizon=horizon, num_pairs=16, line_search_states=4)
-                cfg, hp = for_env(env, **overrides)
+                cfg, hp = for_env(env, **config_overrides(method, horizon))
                 state = init_train_state(env, cfg, jax.random.PRNGKey(0), hp)
                 iteration = jax.jit(make_iteration(env, cfg))
                 (new, metrics), first, run = timed(iteration, state, hp)
@@ -223,12 +228,7 @@ def main() -> None:
                 save(f"iteration_{name}", entry)
         if "seeds" in args.sections:
             seeds, method = 8, args.methods[0]  # the rollout of the first of --methods
-            overrides = {"rollout": method}
-            if method == "scan":
-                overrides["scan_unroll"] = args.scan_unroll
-            if small:
-                overrides.update(horizon=horizon, num_pairs=16, line_search_states=4)
-            cfg, hp = for_env(env, **overrides)
+            cfg, hp = for_env(env, **config_overrides(method, horizon))
             iteration = make_iteration(env, cfg)
             states = jax.vmap(lambda k, e=env, c=cfg, h=hp: init_train_state(e, c, k, h))(
                 jax.random.split(jax.random.PRNGKey(1), seeds)
