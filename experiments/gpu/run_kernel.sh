@@ -22,9 +22,8 @@ if [ "${TIME_UNROLL_FIRST:-1}" = 1 ]; then
   # The rollout's time loop with 2 or 4 steps written out per trip (TDPOConfig.scan_unroll), on
   # the default scan3 physics: the profile of 2026-12-24 (BENCHMARKS.md) found 9 copies of
   # loop-carried buffers per step and launches per loop trip; fewer trips of the time loop may
-  # halve both. The profile first (kernels and copies per step), then raw steps and iterations
-  # against one step a trip in the same call. Not yet measured on a GPU; each stage capped.
-  profile --loops scan3 --scan-unroll 2 --tag unroll2
+  # halve both. Raw steps and iterations against one step a trip in the same call first (they
+  # settle the question), then the profile (kernels and copies per step). Each stage capped.
   for unroll in 1 2 4; do
     STAGE_CAP=150 stage --tag scan3_unroll$unroll --env-option fused_loop=scan3 \
       --scan-unroll $unroll --envs leg --sections raw --lanes 504 --variants
@@ -33,6 +32,7 @@ if [ "${TIME_UNROLL_FIRST:-1}" = 1 ]; then
     STAGE_CAP=180 stage --tag scan3_unroll$unroll --env-option fused_loop=scan3 \
       --scan-unroll $unroll --envs leg --sections iteration --methods scan
   done
+  profile --loops scan3 --scan-unroll 2 --tag unroll2
   [ "${TIME_UNROLL_ONLY:-0}" = 1 ] && exit
 fi
 if [ "${PROFILE_FIRST:-0}" = 1 ]; then
