@@ -32,7 +32,8 @@ if [ "${TIME_UNROLL_FIRST:-1}" = 1 ]; then
     STAGE_CAP=180 stage --tag scan3_unroll$unroll --env-option fused_loop=scan3 \
       --scan-unroll $unroll --envs leg --sections iteration --methods scan
   done
-  profile --loops scan3 --scan-unroll 2 --tag unroll2
+  profile --loops scan3 --scan-unroll 2 --tag unroll2 --hlo  # --hlo: where XLA puts the copies
+  profile --loops scan3 --tag unroll1 --hlo
   [ "${TIME_UNROLL_ONLY:-0}" = 1 ] && exit
 fi
 if [ "${PROFILE_FIRST:-0}" = 1 ]; then

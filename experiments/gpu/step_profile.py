@@ -12,6 +12,9 @@ A step that is mostly gap wants fewer kernels; one that is mostly busy wants les
 
 JSON (step_profile.json) is rewritten after each variant; XLA_FLAGS (e.g. CUDA graphs) apply to
 the whole process and are recorded. On a CPU it profiles the CPU client's thunks (a smoke test).
+`--hlo` also saves each variant's optimised program (hlo_<name>.txt.gz) and counts its copy
+instructions per computation: the profile's loop-carried copies (`memcpy32_post`) are inserted by
+XLA, and the program says which loop's carry they belong to.
 """
 
 from __future__ import annotations
@@ -28,6 +31,19 @@ import jax
 from kernel_campaign import batch_inputs, policy_for, results_file, scan_fn  # beside this file
 
 from tdpo_jax import envs, for_env
+
+
+def copy_sites(hlo: str) -> dict[str, int]:
+    """Copy instructions (`copy(`, `copy-start(`) per computation of an optimised HLO module, most
+    first: a while body's copies are its carry's."""
+    sites = collections.Counter()
+    computation = "?"
+    for line in hlo.splitlines():
+        if line and not line.startswith((" ", "}")) and "{" in line:  # a computation's header
+            computation = line.split("(")[0].replace("ENTRY", "").strip().split(" ")[0]
+        elif " copy(" in line or " copy-start(" in line:
+            sites[computation] += 1
+    return dict(sites.most_common(20))
 
 
 def trace_events(fn, *args) -> list[dict]:
@@ -92,6 +108,7 @@ def main() -> None:
     parser.add_argument("--loops", nargs="+", default=["scan", "scan2", "scan3", "while"])
     parser.add_argument("--tag", default="", help="suffix of every entry's name")
     parser.add_argument("--scan-unroll", type=int, default=1, help="time steps per scan trip")
+    parser.add_argument("--hlo", action="store_true", help="save the optimised programs too")
     args = parser.parse_args()
     _, save = results_file(Path(args.out) / "step_profile.json")
     flags = os.environ.get("XLA_FLAGS", "")
@@ -107,6 +124,10 @@ def main() -> None:
         except Exception as error:  # a profiler that cannot start here: say so, go on
             entry = {"error": f"{type(error).__name__}: {error}"[:300]}
         name = f"profile_{loop}" + (f"_{args.tag}" if args.tag else "")
+        if args.hlo:
+            hlo = fn.lower(*inputs).compile().as_text()
+            (Path(args.out) / f"hlo_{name}.txt.gz").write_bytes(gzip.compress(hlo.encode()))
+            entry["copy_sites"] = copy_sites(hlo)
         save(name, {**entry, "found_in": where, "lanes": args.lanes, "steps": args.steps,
                     "xla_flags": flags, "scan_unroll": args.scan_unroll})  # fmt: skip
 
