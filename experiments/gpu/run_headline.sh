@@ -1,6 +1,7 @@
 #!/bin/bash
 # The reference's whole leg run (19,840 iterations, 4·10¹⁰ counted steps) with the default scan
-# rollouts (the kernel measured slower on a GPU, BENCHMARKS.md), continued across device calls.
+# rollouts and the accelerator's default Newton loop (scan3; the kernel measured slower on a GPU,
+# BENCHMARKS.md), continued across device calls.
 # The run directory lives in .runs/leg_headline (git-ignored:
 # `echo /.runs/ >> .git/info/exclude`); carry .whl and .runs, and after each call unpack the
 # returned archive over .runs here:  tar xzf <files_at>/leg_headline.tgz
