@@ -28,6 +28,11 @@ if [ "${TIME_UNROLL_FIRST:-1}" = 1 ]; then
     STAGE_CAP=150 stage --tag scan3_unroll$unroll --env-option fused_loop=scan3 \
       --scan-unroll $unroll --envs leg --sections raw --lanes 504 --variants
   done
+  # The kernel with one lane a program (rollout_block=1, variants 1xWARPS): the state scalars,
+  # the policy's hidden units along the vectors, the Newton loop with its early exit (the kernel's
+  # default). The 32-lane blocks were slower than the scan: every warp did the whole physics of
+  # its block and the step did not fit the instruction cache (BENCHMARKS.md).
+  STAGE_CAP=240 stage --tag onelane --envs leg --sections raw --lanes 504 --variants 1x1 1x2 1x4
   for unroll in 1 2; do
     STAGE_CAP=180 stage --tag scan3_unroll$unroll --env-option fused_loop=scan3 \
       --scan-unroll $unroll --envs leg --sections iteration --methods scan

@@ -85,7 +85,8 @@ class TDPOConfig:
     results): fewer loop trips, each with its own launches and carry copies on a GPU, for a
     longer compile. 1: one step a trip."""
     rollout_block: int = 32
-    """Lanes per program of the rollout kernel (a power of 2, ≥ 16); rollout='kernel' only."""
+    """Lanes per program of the rollout kernel (a power of 2 ≥ 16, or 1: one lane a program, the
+    policy's hidden units along the vectors); rollout='kernel' only."""
     lane_devices: int = 1
     """Local devices one run's DeVine and line-search rollouts are split over
     (`sharding.vmap_lanes`; 1: one device). The reductions stay exact sums, added in another
@@ -205,8 +206,8 @@ def validate_config(config: TDPOConfig) -> None:
             "an integer ≥ 1, and 1 with rollout='kernel' (its time loop is the kernel's own)",
         ),
         "rollout_block": (
-            lambda v: v >= 16 and v & (v - 1) == 0,
-            "a power of 2 ≥ 16 (lanes per program of the rollout kernel)",
+            lambda v: v == 1 or (v >= 16 and v & (v - 1) == 0),
+            "1 or a power of 2 ≥ 16 (lanes per program of the rollout kernel)",
         ),
         "lane_devices": (
             lambda v: v >= 1 and (v == 1 or config.rollout == "scan"),

@@ -26,7 +26,7 @@ from brax.envs.base import Env
 from tdpo_jax.policy import Params
 from tdpo_jax.rollout import RolloutResult
 
-DEFAULT_BLOCK = 32  # lanes per program; ≥ 16 for Triton's dot
+DEFAULT_BLOCK = 32  # lanes per program; ≥ 16 for Triton's dot, or 1
 MIN_DOT = 16  # Triton's smallest dot dimension
 # The hidden layers' products: "ieee" in float32 FMAs; "tf32x3" on tensor cores as three TF32
 # products (high·high + high·low + low·high), ~float32 accuracy at a fraction of the instructions.
@@ -91,14 +91,20 @@ def _policy(policy: tuple, obs: tuple, precision: Any = jax.lax.Precision.HIGHES
 
     The first layer is a sum of broadcast products over the few observation entries, the hidden
     layers are dots at `precision` (by default full float32, what the iteration's "highest"
-    matmul precision gives the scan), the output layer a row reduction per action entry."""
+    matmul precision gives the scan), or with one lane a program (B = 1, below Triton's smallest
+    dot) products and column sums in float32, the output layer a row reduction per action entry."""
     first, first_bias, hidden_layers, output = policy
     pre = obs[0][:, None] * first[0][None, :]
     for o, row in zip(obs[1:], first[1:], strict=True):
         pre = pre + o[:, None] * row[None, :]
     hidden = jnp.tanh(pre + first_bias[None, :])
     for w, b in hidden_layers:
-        hidden = jnp.tanh(jnp.dot(hidden, w, precision=precision) + b[None, :])
+        if hidden.shape[0] == 1:  # one lane a program: a matrix-vector product, no dot
+            units = jnp.sum(hidden, axis=0)  # [1, H] → [H] (Triton has no squeeze of values)
+            product = jnp.sum(units[:, None] * w, axis=0)[None, :]
+        else:
+            product = jnp.dot(hidden, w, precision=precision)
+        hidden = jnp.tanh(product + b[None, :])
     return tuple(jnp.sum(hidden * row[None, :], axis=1) + bias for row, bias in output)
 
 
@@ -128,7 +134,10 @@ def rollouts(
       branch_times: [M, K] branch times t_b (the offset applies in the first one's window).
       offsets: [M, act] perturbation offsets (zeros for a greedy lane).
       horizon, discount, window, payoff_discount: as `rollout.rollout`.
-      block: lanes per program (a power of 2, ≥ 16).
+      block: lanes per program: a power of 2 ≥ 16 (the lanes along the vectors, the hidden
+        layers as dots), or 1 (one lane a program: the state scalars, the hidden units along the
+        vectors, so the warps share the policy's products instead of each doing all the physics
+        of a block of lanes; `dot_precision` does not apply).
       num_warps: Triton warps per program (None: Triton's default).
       hoist_weights: load the policy weights into registers once, before the time loop, instead
         of from the (L1-cached) refs at every step; more registers per thread.
@@ -141,8 +150,8 @@ def rollouts(
     from jax.experimental import pallas as pl  # imported here: only kernel users need Pallas
 
     model = lane_model(env)
-    if block < MIN_DOT or block & (block - 1):
-        raise ValueError(f"block must be a power of 2 ≥ {MIN_DOT}, got {block}")
+    if block != 1 and (block < MIN_DOT or block & (block - 1)):
+        raise ValueError(f"block must be 1 or a power of 2 ≥ {MIN_DOT}, got {block}")
     if dot_precision not in DOT_PRECISIONS:
         raise ValueError(f"dot_precision must be one of {DOT_PRECISIONS}, got {dot_precision!r}")
     interpret = jax.default_backend() == "cpu" if interpret is None else interpret

@@ -38,7 +38,7 @@ def _batch(env, lanes, horizon, window, branches=1):
 
 
 @functools.cache
-def _programs(name, horizon, window, discount, payoff, x64):
+def _programs(name, horizon, window, discount, payoff, x64, block=16):
     """The jitted scan and kernel rollouts of env `name`, with the policy as an argument: tests of
     the same env and settings (the two reference agents) share one compile of each."""
     env = envs.make(name)
@@ -52,15 +52,16 @@ def _programs(name, horizon, window, discount, payoff, x64):
     kernel = jax.jit(
         lambda params, k, t, o: rollout_kernel.rollouts(
             env, params, k, t, o, horizon=horizon, discount=discount, window=window,
-            payoff_discount=payoff, block=16,
+            payoff_discount=payoff, block=block,
         )
     )  # fmt: skip
     return scan, kernel
 
 
-def _both(name, params, keys, times, offsets, horizon, window, discount=0.99, payoff=None):
+def _both(name, params, keys, times, offsets, horizon, window, discount=0.99, payoff=None,
+          block=16):  # fmt: skip
     x64 = jax.config.jax_enable_x64
-    scan_program, kernel_program = _programs(name, horizon, window, discount, payoff, x64)
+    scan_program, kernel_program = _programs(name, horizon, window, discount, payoff, x64, block)
     with jax.default_matmul_precision("highest"):
         scan = scan_program(params, keys, times, offsets)
         kernel = kernel_program(params, keys, times, offsets)
@@ -108,6 +109,21 @@ def test_pendulum_kernel_shared_bases_and_float32_full_length():
     )
     _assert_close(scan, kernel, 1e-5)
     assert kernel.branch_return.shape == (24, 3) and kernel.window_obs.shape == (24, 3, 3, 3)
+
+
+@pytest.mark.parametrize("name", ["pendulum_delay_3", "leg"])
+def test_one_lane_a_program_equals_scan_in_float64(name):
+    """block=1: each program one lane, the hidden layers as matrix-vector products."""
+    with jax.enable_x64(True):
+        env = envs.make(name)
+        horizon = 120
+        params = _acting_policy(env, jnp.float64, 3000.0 if name == "leg" else 300.0)
+        batch = _batch(env, 3, horizon, 4, branches=2)
+        scan, kernel = _both(name, params, *batch, horizon, 4, 0.999, block=1)
+        for field in ("discounted_return", "undiscounted_return", "branch_return", "window_obs",
+                      "window_actions"):  # fmt: skip
+            assert _relative(getattr(scan, field), getattr(kernel, field)) <= 1e-9, field
+        np.testing.assert_array_equal(scan.steps, kernel.steps)
 
 
 @pytest.mark.parametrize("name", ["leg", "leg_simplified", "leg_100hz_easy", "leg_100hz_easy_nc"])
@@ -210,6 +226,8 @@ def test_kernel_refuses_what_it_cannot_run():
         )
     with pytest.raises(ValueError, match="rollout_block"):
         for_env(envs.make("pendulum"), rollout="kernel", rollout_block=24)
+    with pytest.raises(ValueError, match="1 or a power of 2"):
+        for_env(envs.make("pendulum"), rollout="kernel", rollout_block=8)
     with pytest.raises(ValueError, match="lane_devices"):
         for_env(envs.make("pendulum"), rollout="kernel", lane_devices=2)
     with pytest.raises(ValueError, match="rollout"):
