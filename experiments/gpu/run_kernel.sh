@@ -19,20 +19,20 @@ profile() { STAGE_CAP=${STAGE_CAP:-150} capped step_profile.py step_profile.log 
 if [ $# -gt 0 ]; then stage "$@"; exit; fi
 GRAPHS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL
 if [ "${TIME_UNROLL_FIRST:-1}" = 1 ]; then
-  # The rollout's time loop with 2 or 4 steps written out per trip (TDPOConfig.scan_unroll), on
-  # the default scan3 physics: the profile of 2026-12-24 (BENCHMARKS.md) found 9 copies of
-  # loop-carried buffers per step and launches per loop trip; fewer trips of the time loop may
-  # halve both. Raw steps and iterations against one step a trip in the same call first (they
-  # settle the question), then the profile (kernels and copies per step). Each stage capped.
-  for unroll in 1 2 4; do
+  # Two ways to fewer launches a step, each stage capped, the timings before the profiles:
+  # 1. the kernel with one lane a program (rollout_block=1, variants 1xWARPS): the state scalars,
+  #    the policy's hidden units along the vectors, the Newton loop with its early exit (the
+  #    kernel's default). The 32-lane blocks were slower than the scan: every warp did the whole
+  #    physics of its block and the step did not fit the instruction cache (BENCHMARKS.md). The
+  #    stage's scan (the default scan3 physics, one step a trip) is the baseline of both.
+  # 2. the rollout's time loop with 2 or 4 steps written out per trip (TDPOConfig.scan_unroll):
+  #    the profile of 2026-12-24 found 9 copies of loop-carried buffers per step and launches per
+  #    loop trip; fewer trips of the time loop may halve both. Raw steps, then iterations.
+  STAGE_CAP=240 stage --tag onelane --envs leg --sections raw --lanes 504 --variants 1x1 1x2 1x4
+  for unroll in 2 4; do
     STAGE_CAP=150 stage --tag scan3_unroll$unroll --env-option fused_loop=scan3 \
       --scan-unroll $unroll --envs leg --sections raw --lanes 504 --variants
   done
-  # The kernel with one lane a program (rollout_block=1, variants 1xWARPS): the state scalars,
-  # the policy's hidden units along the vectors, the Newton loop with its early exit (the kernel's
-  # default). The 32-lane blocks were slower than the scan: every warp did the whole physics of
-  # its block and the step did not fit the instruction cache (BENCHMARKS.md).
-  STAGE_CAP=240 stage --tag onelane --envs leg --sections raw --lanes 504 --variants 1x1 1x2 1x4
   for unroll in 1 2; do
     STAGE_CAP=180 stage --tag scan3_unroll$unroll --env-option fused_loop=scan3 \
       --scan-unroll $unroll --envs leg --sections iteration --methods scan
