@@ -209,9 +209,13 @@ def main() -> None:
                 save(f"raw_{name}_{lanes}", entry)
                 for variant in args.variants:
                     fn = kernel_fn(env, params, horizon, window, *parse_variant(variant))
-                    _, first, run = timed(fn, *inputs)
-                    entry[f"kernel_{variant}_us_per_step"] = 1e6 * run / horizon
-                    entry[f"kernel_{variant}_compile_s"] = first - run
+                    try:  # a layout Triton cannot lower: say so, and time the next
+                        _, first, run = timed(fn, *inputs)
+                    except Exception as error:
+                        entry[f"kernel_{variant}_error"] = f"{type(error).__name__}: {error}"[:400]
+                    else:
+                        entry[f"kernel_{variant}_us_per_step"] = 1e6 * run / horizon
+                        entry[f"kernel_{variant}_compile_s"] = first - run
                     save(f"raw_{name}_{lanes}", entry)
         if "iteration" in args.sections:
             entry = {}
