@@ -120,10 +120,7 @@ def test_one_lane_a_program_equals_scan_in_float64(name):
         params = _acting_policy(env, jnp.float64, 3000.0 if name == "leg" else 300.0)
         batch = _batch(env, 3, horizon, 4, branches=2)
         scan, kernel = _both(name, params, *batch, horizon, 4, 0.999, block=1)
-        for field in ("discounted_return", "undiscounted_return", "branch_return", "window_obs",
-                      "window_actions"):  # fmt: skip
-            assert _relative(getattr(scan, field), getattr(kernel, field)) <= 1e-9, field
-        np.testing.assert_array_equal(scan.steps, kernel.steps)
+        _assert_close(scan, kernel, 1e-9)
 
 
 @pytest.mark.parametrize("name", ["leg", "leg_simplified", "leg_100hz_easy", "leg_100hz_easy_nc"])
