@@ -123,6 +123,23 @@ def test_one_lane_a_program_equals_scan_in_float64(name):
         _assert_close(scan, kernel, 1e-9)
 
 
+@pytest.mark.parametrize(("name", "block"), [("pendulum", 1), ("leg", 1), ("leg", 32)])
+def test_kernel_lowers_to_triton_without_a_gpu(name, block):
+    """The Pallas-to-Triton lowering (what a GPU compiles) runs on a CPU through cross-platform
+    lowering: a layout or an op Triton's lowering lacks fails here, not in a device call."""
+    env = envs.make(name)
+    params = init_policy(jax.random.PRNGKey(1), env.observation_size, env.action_size)
+    keys, times, offsets = _batch(env, 4, 30, 2)
+    program = jax.jit(
+        lambda p, k, t, o: rollout_kernel.rollouts(
+            env, p, k, t, o, horizon=30, discount=0.99, window=2, block=block, num_warps=1,
+            interpret=False,
+        )
+    )  # fmt: skip
+    lowered = program.trace(params, keys, times, offsets).lower(lowering_platforms=("cuda",))
+    assert "__gpu$xla.gpu.triton" in lowered.as_text()
+
+
 @pytest.mark.parametrize("name", ["leg", "leg_simplified", "leg_100hz_easy", "leg_100hz_easy_nc"])
 def test_leg_kernel_equals_scan_in_float64(name):
     with jax.enable_x64(True):
