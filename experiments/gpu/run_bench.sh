@@ -9,6 +9,8 @@
 #     --platform manylinux_2_17_x86_64 --platform manylinux2014_x86_64 --platform manylinux1_x86_64 \
 #     -d .whl -r experiments/gpu/wheels.txt
 # then run `bash experiments/gpu/run_bench.sh` there with .whl carried; results go to $OUT.
+# The comparisons' baselines (run_e2.sh, run_session.sh) also need rejax's wheels: the same
+# command with `-d .whl_baselines -r experiments/gpu/wheels_baselines.txt`, and carry both.
 # Sections run cheapest first and every step writes its JSON, so a run cut short keeps the most.
 source "$(dirname "$0")/prelude.sh"  # wheels, PYTHONPATH, card and commit into $OUT; quiet()
 # 1. the leg: raw ceilings (default vs ours), a reference iteration, Brax PPO, 8 seeds (~6 min)
