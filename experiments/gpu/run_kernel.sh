@@ -29,6 +29,13 @@ if [ "${TIME_UNROLL_FIRST:-1}" = 1 ]; then
   #    the profile of 2026-12-24 found 9 copies of loop-carried buffers per step and launches per
   #    loop trip; fewer trips of the time loop may halve both. Raw steps, then iterations.
   STAGE_CAP=240 stage --tag onelane --envs leg --sections raw --lanes 504 --variants 1x1 1x2 1x4
+  if python3 -c "import json, sys; e = json.load(open('$OUT/kernel_campaign.json')).get(
+      'raw_leg_504_onelane', {}); sys.exit(not any(v < e['scan_us_per_step'] for k, v in
+      e.items() if k.startswith('kernel_1x') and k.endswith('_us_per_step')))" 2>/dev/null; then
+    # a one-lane kernel beat the scan's raw step: the reference iteration with it (4 warps)
+    STAGE_CAP=180 stage --tag onelane --envs leg --sections iteration --methods scan kernel \
+      --rollout-block 1
+  fi
   for unroll in 2 4; do
     STAGE_CAP=150 stage --tag scan3_unroll$unroll --env-option fused_loop=scan3 \
       --scan-unroll $unroll --envs leg --sections raw --lanes 504 --variants
