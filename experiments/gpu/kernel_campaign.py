@@ -144,8 +144,12 @@ def main() -> None:
                         help="compile section: only the 200-step agreement")  # fmt: skip
     parser.add_argument("--tag", default="", help="suffix of every entry's name")
     parser.add_argument("--env-option", nargs="*", default=[], metavar="KEY=VALUE")
-    parser.add_argument("--rollout-block", type=int, default=32,
-                        help="the kernel's lanes per program in the iteration and seeds sections")
+    parser.add_argument(
+        "--rollout-block",
+        type=int,
+        default=32,
+        help="the kernel's lanes per program in the iteration and seeds sections",
+    )
     parser.add_argument("--scan-unroll", type=int, default=1,
                         help="time steps per scan trip (TDPOConfig.scan_unroll)")  # fmt: skip
     args = parser.parse_args()
