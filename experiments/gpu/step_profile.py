@@ -117,15 +117,16 @@ def main() -> None:
         config, _ = for_env(env)
         fn = scan_fn(env, policy_for(env, 3000.0), args.steps, config.window, args.scan_unroll)
         inputs = batch_inputs(env, args.lanes, args.steps, config.window)
+        program = fn.lower(*inputs).compile()  # once, for the trace and for --hlo
         where = "none"
         try:
-            events, where = device_events(trace_events(fn, *inputs))
+            events, where = device_events(trace_events(program, *inputs))
             entry = summarise(events, args.steps)
         except Exception as error:  # a profiler that cannot start here: say so, go on
             entry = {"error": f"{type(error).__name__}: {error}"[:300]}
         name = f"profile_{loop}" + (f"_{args.tag}" if args.tag else "")
         if args.hlo:
-            hlo = fn.lower(*inputs).compile().as_text()
+            hlo = program.as_text()
             (Path(args.out) / f"hlo_{name}.txt.gz").write_bytes(gzip.compress(hlo.encode()))
             entry["copy_sites"] = copy_sites(hlo)
         save(name, {**entry, "found_in": where, "lanes": args.lanes, "steps": args.steps,

@@ -19,6 +19,7 @@ import jax
 import numpy as np
 
 from tdpo_jax.fields import check_dataclass, check_ranges, check_value
+from tdpo_jax.rollout_kernel import BLOCK_RULE, valid_block
 
 PerturbationMode = Literal["reference", "coverage"]
 BranchSampling = Literal["horizon", "alive", "rewrap"]
@@ -206,8 +207,8 @@ def validate_config(config: TDPOConfig) -> None:
             "an integer ≥ 1, and 1 with rollout='kernel' (its time loop is the kernel's own)",
         ),
         "rollout_block": (
-            lambda v: v == 1 or (v >= 16 and v & (v - 1) == 0),
-            "1 or a power of 2 ≥ 16 (lanes per program of the rollout kernel)",
+            valid_block,
+            f"{BLOCK_RULE} (lanes per program of the rollout kernel)",
         ),
         "lane_devices": (
             lambda v: v >= 1 and (v == 1 or config.rollout == "scan"),

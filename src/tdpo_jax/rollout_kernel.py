@@ -28,6 +28,7 @@ from tdpo_jax.rollout import RolloutResult
 
 DEFAULT_BLOCK = 32  # lanes per program; ≥ 16 for Triton's dot, or 1
 MIN_DOT = 16  # Triton's smallest dot dimension
+BLOCK_RULE = f"1 or a power of 2 ≥ {MIN_DOT}"  # the lanes per program `valid_block` accepts
 # The hidden layers' products: "ieee" in float32 FMAs; "tf32x3" on tensor cores as three TF32
 # products (high·high + high·low + low·high), ~float32 accuracy at a fraction of the instructions.
 DOT_PRECISIONS = ("ieee", "tf32x3")
@@ -47,6 +48,12 @@ def lane_model(env: Env) -> Any:
 def supports(env: Env) -> bool:
     """Whether `env` has a lane model (the kernel can run it)."""
     return callable(getattr(env, "lane_model", None)) and env.lane_model() is not None
+
+
+def valid_block(block: int) -> bool:
+    """Whether the kernel runs `block` lanes per program (`BLOCK_RULE`): one lane, or a block
+    as wide as Triton's smallest dot at least, a power of 2 like every Triton shape."""
+    return block == 1 or (block >= MIN_DOT and block & (block - 1) == 0)
 
 
 def _pow2(n: int, least: int = 1) -> int:
@@ -150,8 +157,8 @@ def rollouts(
     from jax.experimental import pallas as pl  # imported here: only kernel users need Pallas
 
     model = lane_model(env)
-    if block != 1 and (block < MIN_DOT or block & (block - 1)):
-        raise ValueError(f"block must be 1 or a power of 2 ≥ {MIN_DOT}, got {block}")
+    if not valid_block(block):
+        raise ValueError(f"block must be {BLOCK_RULE}, got {block}")
     if dot_precision not in DOT_PRECISIONS:
         raise ValueError(f"dot_precision must be one of {DOT_PRECISIONS}, got {dot_precision!r}")
     interpret = jax.default_backend() == "cpu" if interpret is None else interpret
