@@ -12,8 +12,9 @@ Every public function takes the env first, then the static config, then the hype
 import contextlib as _contextlib
 import io as _io
 
-# mujoco.mjx prints "Failed to import warp" on import (Brax imports it). We use MJX's JAX
-# implementation, never Warp, so the line is noise in every program that imports us.
+# mujoco.mjx prints "Failed to import warp" on import without warp-lang (Brax imports it). MJX runs
+# its JAX implementation here, never Warp (the bench steps MuJoCo Warp itself:
+# tdpo_jax.bench.warp_peer), so the line is noise in every program that imports us.
 with _contextlib.redirect_stdout(_io.StringIO()):
     import mujoco.mjx  # noqa: F401
 

@@ -74,6 +74,30 @@ def mjx_trajectory(
     return _scan_trajectory(lambda d, c: mjx_step(sys, d.replace(ctrl=c)), data, ctrls)
 
 
+def warp_trajectory(
+    model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, ctrls: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The same as `c_engine_trajectory` with MuJoCo Warp's step (float32, Warp's CPU device):
+    what the bench's Warp rows run (tdpo_jax.bench.warp_peer)."""
+    import mujoco_warp as mjw
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    with wp.ScopedDevice("cpu"):
+        m, d = mjw.put_model(model), mjw.make_data(model, nworld=1)
+        d.qpos.assign(np.asarray(qpos, np.float32)[None])
+        d.qvel.assign(np.asarray(qvel, np.float32)[None])
+        mjw.forward(m, d)
+        # copies: on a CPU device .numpy() is a view of the array Warp keeps stepping
+        qposes, qvels = [d.qpos.numpy()[0].copy()], [d.qvel.numpy()[0].copy()]
+        for ctrl in ctrls:
+            d.ctrl.assign(np.asarray(ctrl, np.float32)[None])
+            mjw.step(m, d)
+            qposes.append(d.qpos.numpy()[0].copy())
+            qvels.append(d.qvel.numpy()[0].copy())
+    return np.array(qposes), np.array(qvels)
+
+
 def backend_trajectory(
     physics, qpos: np.ndarray, qvel: np.ndarray, ctrls: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:

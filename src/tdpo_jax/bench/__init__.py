@@ -5,7 +5,9 @@ ratios (training over the raw env ceiling, TDPO over Brax PPO, S seeds over one)
 like (docs/performance.md#how-speed-is-reported):
 
 * raw env: a vmapped `lax.scan` of greedy policy steps, per env × solver setting × lane count;
-  throughput = lanes·steps/time, latency = time per batched step;
+  throughput = lanes·steps/time, latency = time per batched step; the same by the rollout
+  kernel, and for the leg MuJoCo Warp stepping its model (the physics alone,
+  `tdpo_jax.bench.warp_peer`);
 * TDPO: one iteration split into DeVine sampling, surrogate + CG, line search and explorer update
   (each phase jitted on its own), the whole iteration as the training chunk runs it, its compile
   time, the training env_steps/s and its ratio to the raw ceiling at the sampling lane count
@@ -31,6 +33,7 @@ import jax.numpy as jnp
 
 from tdpo_jax import devine, envs, explorer, rollout_kernel
 from tdpo_jax.baselines.brax_compat import ensure_device_put_replicated
+from tdpo_jax.bench import warp_peer
 from tdpo_jax.config import for_env, parse_env_options
 from tdpo_jax.iteration import (
     init_train_state,
@@ -67,6 +70,7 @@ def timed(fn: Callable[..., Any], *args: Any, repeats: int) -> tuple[float, floa
 
 
 SOLVER_LABELS = ("default", "mjx", "fused")
+ROLLOUTS = ("scan", "kernel", "warp")  # what `BenchSettings.rollouts` may name
 
 
 def solver_settings(
@@ -295,10 +299,13 @@ class BenchSettings:
     """Timed repeats after the warm-up call; the median is reported."""
     ppo_lanes: int = 1024
     """Parallel envs of the Brax PPO measurement."""
-    rollouts: tuple[str, ...] = ("scan", "kernel")
-    """Rollout implementations (TDPOConfig.rollout) the raw, tdpo and sweep sections compare;
-    'kernel' runs only where the env has a lane model (the leg's fused physics, the
-    pendulums). On a CPU the kernel is interpreted through XLA: its times there mean little."""
+    rollouts: tuple[str, ...] | None = None
+    """What the sections compare: 'scan' and 'kernel' (TDPOConfig.rollout) in the raw, tdpo and
+    sweep sections ('kernel' only where the env has a lane model: the leg's fused physics, the
+    pendulums; on a CPU it is interpreted through XLA and its times mean little), and 'warp' in
+    the raw section: MuJoCo Warp stepping the leg's MuJoCo model, the physics alone, under the MJX
+    solver settings (`tdpo_jax.bench.warp_peer`, the [warp] extra). Default: scan and kernel, and
+    warp on a GPU where MuJoCo Warp is installed."""
     sections: tuple[str, ...] = ("raw", "tdpo", "sweep", "ppo")
     """What to measure per env, in this order: raw env ceilings, TDPO phases, seeds vmapped,
     Brax PPO (the ratio to raw needs 'raw' before 'tdpo')."""
@@ -333,8 +340,13 @@ def validate_settings(settings: BenchSettings) -> None:
     local = jax.local_device_count()
     if any(not 1 <= count <= local for count in settings.devices):
         problems.append(f"--devices {list(settings.devices)}: valid counts are 1 … {local} (local)")
-    if not settings.rollouts or set(settings.rollouts) - {"scan", "kernel"}:
-        problems.append(f"--rollouts takes scan and/or kernel, got {list(settings.rollouts)}")
+    if settings.rollouts is not None:
+        if not settings.rollouts or set(settings.rollouts) - set(ROLLOUTS):
+            problems.append(
+                f"--rollouts takes {', '.join(ROLLOUTS)}, got {list(settings.rollouts)}"
+            )
+        elif "warp" in settings.rollouts and not warp_peer.available():
+            problems.append(f"--rollouts warp needs MuJoCo Warp: {warp_peer.INSTALL_HINT}")
     sections = [s for s in settings.sections if s not in ("raw", "tdpo", "sweep", "ppo")]
     if sections or not settings.sections:
         problems.append(
@@ -423,7 +435,9 @@ def _measure_env(
 
     def measure_raw() -> None:
         for solver, solver_overrides in solvers.items():
-            for rollout, raw in (("scan", raw_env), ("kernel", raw_kernel)):
+            for rollout, raw in (
+                ("scan", raw_env), ("kernel", raw_kernel), ("warp", warp_peer.raw_warp)
+            ):  # fmt: skip
                 if not _runs(rollout, name, solver_overrides, settings):
                     continue
                 for n in sorted({*settings.lanes, sampling_lanes}):
@@ -438,8 +452,8 @@ def _measure_env(
                     save(result)
 
     def measure_tdpo(label: str, overrides: dict[str, Any]) -> None:
-        for rollout in settings.rollouts:
-            if not _runs(rollout, name, overrides, settings):
+        for rollout in rollouts_of(settings):
+            if rollout == "warp" or not _runs(rollout, name, overrides, settings):
                 continue
             phases = tdpo_phases(name, overrides, {**tdpo, "rollout": rollout}, settings.repeats)
             log(f"tdpo {name} [{label}, {rollout}]: iteration {phases['iteration_s']:.3g} s")
@@ -509,10 +523,21 @@ def _measure_env(
         measure[section]()
 
 
+def rollouts_of(settings: BenchSettings) -> tuple[str, ...]:
+    """The rollouts the bench compares (`BenchSettings.rollouts`, its default resolved here)."""
+    if settings.rollouts is not None:
+        return settings.rollouts
+    on_gpu = jax.default_backend() == "gpu"
+    return ("scan", "kernel") + (("warp",) if on_gpu and warp_peer.available() else ())
+
+
 def _runs(rollout: str, name: str, overrides: dict[str, Any], settings: BenchSettings) -> bool:
-    """Whether the bench measures `rollout` for env `name` with these env overrides."""
-    if rollout not in settings.rollouts:
+    """Whether the bench measures `rollout` for env `name` with these env overrides (Warp: only
+    where the setting steps the MuJoCo model, not the fused physics's own)."""
+    if rollout not in rollouts_of(settings):
         return False
+    if rollout == "warp":
+        return overrides.get("physics") == "mjx" and warp_peer.supports(name, overrides)
     return rollout == "scan" or rollout_kernel.supports(envs.make(name, **overrides))
 
 
@@ -527,6 +552,10 @@ def format_tables(result: dict[str, Any]) -> str:
         lines.append(
             f"{r['env']:<18}{r['solver']:>8}{r.get('rollout', 'scan'):>8}{r['lanes']:>8}"
             f"{r['env_steps_per_s']:>12.4g}{r['step_latency_us']:>10.1f}"
+        )
+    if any(r.get("rollout") == "warp" for r in result["raw"]):
+        lines.append(
+            "(warp: MuJoCo Warp, the physics alone: no policy, motor, delays, noise, reward)"
         )
     lines += [
         "",
