@@ -53,6 +53,7 @@ def test_the_bench_gives_warp_rows_only_where_the_mujoco_model_runs():
     )  # fmt: skip
     result = run_bench(settings, log=lambda _: None)
     rows = result["raw"]
+    assert result["rollouts"] == ["warp"]
     assert {(r["solver"], r["rollout"]) for r in rows} == {("mjx", "warp")}
     # the asked lanes and TDPO's sampling lanes (2N = 4 for 2 pairs)
     assert sorted(r["lanes"] for r in rows) == [2, 4]

@@ -402,6 +402,7 @@ def run_bench(
         "settings": {
             k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(settings).items()
         },
+        "rollouts": list(rollouts_of(settings)),  # the default resolved on this machine
         "raw": [],
         "tdpo": [],
         "sweep": [],
