@@ -15,6 +15,11 @@ difference of times, and a number measured on another card means nothing here):
   library's own loop and host round trips (sb3's Python round trip per vector step lands here, not
   in simulation) and the compiles.
 
+Each latency is the fastest of `repeats` timed scans: on a shared machine, noise only ever adds
+time (two medians of 3 minutes apart on the 2-core dev machine differed by up to 50 %), so the
+fastest is the steadiest estimate of the simulation's cost and the rest an upper bound on the
+non-simulation share.
+
     python experiments/e8_split.py experiments/results/compare/e6_none [DIR…] --json e8.json
 """
 
@@ -42,8 +47,8 @@ class Args:
     """Steps of each timed rollout (latency = its time / steps)."""
     settle_steps: int = 0
     """Untimed steps before it (e.g. 1600 lets the 4 kHz leg land first)."""
-    repeats: int = 3
-    """Timed repeats; the median is used."""
+    repeats: int = 7
+    """Timed repeats; the fastest is used (module docstring)."""
     json: Path | None = None
     """Also write the rows here."""
 
@@ -84,7 +89,7 @@ def step_latency_s(env_name: str, env_options: tuple[str, ...], lanes: int, args
         start = time.perf_counter()
         jax.block_until_ready(run(states))
         times.append(time.perf_counter() - start)
-    return sorted(times)[len(times) // 2] / args.steps
+    return min(times) / args.steps
 
 
 def split(directory: Path, args: Args) -> list[dict]:
@@ -138,7 +143,9 @@ def main() -> None:
             f"{r['rest_s_per_M']:.3g} |"
         )
     if args.json:
-        args.json.write_text(json.dumps(rows, indent=1))
+        timing = {"device": jax.devices()[0].device_kind, "steps": args.steps,
+                  "settle_steps": args.settle_steps, "repeats": args.repeats}  # fmt: skip
+        args.json.write_text(json.dumps({"timing": timing, "rows": rows}, indent=1))
 
 
 if __name__ == "__main__":
