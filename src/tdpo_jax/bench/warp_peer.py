@@ -137,7 +137,6 @@ def _modules() -> tuple[ModuleType, ModuleType]:
         import warp
     except ImportError as error:
         raise ImportError(f"MuJoCo Warp is not installed ({error}); {INSTALL_HINT}") from error
-    warp.config.log_level = (
-        warp.LOG_WARNING
-    )  # its per-module "load on device" lines would drown the bench's
+    # its per-module "load on device" lines would drown the bench's own
+    warp.config.log_level = warp.LOG_WARNING
     return warp, mujoco_warp
