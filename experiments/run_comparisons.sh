@@ -74,10 +74,11 @@ stage() {
     # E8 on the machine at hand (issue 17 item 5): every method on the pendulum at E6's budget, run
     # in the same session as `experiments/e8_split.py` splits it (a split of times from another
     # machine means nothing); the vmapped methods with 8 seeds, the sequential ones (Brax PPO,
-    # TRPO: seeds one after another, so their seconds per pair do not depend on the count) with 2
+    # TRPO: seeds one after another, so their seconds per pair do not depend on the count) with 2;
+    # E8_SEQUENTIAL=ppo leaves TRPO out (a GPU call carries no torch)
     e8_pendulum) local e8="--env pendulum --env-steps 200000 --num-evals 10 --episodes 64"
       run e8_pendulum $e8 --methods tdpo,rejax_ppo,td3 --seeds 8 --option td3.num_envs=16
-      run e8_pendulum $e8 --methods ppo,trpo --seeds 2 ;;
+      run e8_pendulum $e8 --methods "${E8_SEQUENTIAL:-ppo,trpo}" --seeds 2 ;;
     # … and on v1 at 2e6 (compiles amortised over ten times the steps), the methods that fit it
     e8_nlr_v1) local e8="--env pendulum_nlr_v1 --env-steps 2000000 --num-evals 10"
       run e8_nlr_v1 $e8 --methods tdpo,rejax_ppo --seeds 8
