@@ -188,8 +188,9 @@ def test_reference_agents_score_the_same_in_the_kernel(agent):
     assert _relative(payoffs[True][0], payoffs[True][1]) <= 1e-9
 
 
-def _update(env, method, x64, start=None, **overrides):
-    """Δθ of two iterations from `start` (default: the seed-0 initial state) and the metrics."""
+def _update(env, method, x64, start=None, iterations=2, **overrides):
+    """Δθ of `iterations` iterations from `start` (default: the seed-0 initial state) and the
+    last iteration's metrics."""
     with jax.enable_x64(x64):
         config, hparams = for_env(env, horizon=200, num_pairs=16, line_search_states=4,
                                   rollout=method, rollout_block=16, **overrides)  # fmt: skip
@@ -200,25 +201,32 @@ def _update(env, method, x64, start=None, **overrides):
                 lambda x: x.astype(jnp.float64) if x.dtype == jnp.float32 else x, start
             )
         iteration = jax.jit(make_iteration(env, config))
-        state, _ = iteration(start, hparams)
-        state, metrics = iteration(state, hparams)
+        state = start
+        for _ in range(iterations):
+            state, metrics = iteration(state, hparams)
         pairs = zip(jax.tree.leaves(state.params), jax.tree.leaves(start.params), strict=True)
         flat = [jnp.ravel(new - old) for new, old in pairs]
         return np.asarray(jnp.concatenate(flat), np.float64), metrics, start
 
 
-# the leg's 200-step line search rejects every step at the start: take α_max to see an update
-@pytest.mark.parametrize("name, overrides", [("pendulum", {}), ("leg", {"line_search": False})])
-def test_an_iteration_with_the_kernel_gives_the_scans_update(name, overrides):
-    """The parameter update Δθ of two iterations agrees as a vector. CG stops at a residual
-    tolerance, so rounding-level differences in the batch move its last digits: in float64 the
-    two agree to 1e-6; in float32 the kernel is as close to the scan as the scan is to its own
-    float64 run."""
+# The pendulum's first iteration is rejected by its line search (Δθ = 0): two iterations. The
+# leg's 200-step line search rejects every step at the start: take α_max, for one iteration only:
+# that step takes the payoff from −42 to −1.3·10⁴, and on the policy it makes the 4 kHz contact
+# dynamics are chaotic, so a second iteration's update moves by 2.5·10⁻⁶ (scan against kernel,
+# float64, on an AMD EPYC dev machine) from rounding alone, and differs between CPUs.
+@pytest.mark.parametrize(
+    "name, overrides, iterations",
+    [("pendulum", {}, 2), ("leg", {"line_search": False}, 1)],
+)
+def test_an_iteration_with_the_kernel_gives_the_scans_update(name, overrides, iterations):
+    """The parameter update Δθ agrees as a vector. CG stops at a residual tolerance, so
+    rounding-level differences in the batch move its last digits: in float64 the two agree to
+    1e-6; in float32 the kernel is as close to the scan as the scan is to its own float64 run."""
     env = envs.make(name)
-    scan, scan_metrics, start = _update(env, "scan", False, **overrides)
-    kernel, kernel_metrics, _ = _update(env, "kernel", False, **overrides)
-    scan64, _, _ = _update(env, "scan", True, start, **overrides)
-    kernel64, _, _ = _update(env, "kernel", True, start, **overrides)
+    scan, scan_metrics, start = _update(env, "scan", False, iterations=iterations, **overrides)
+    kernel, kernel_metrics, _ = _update(env, "kernel", False, iterations=iterations, **overrides)
+    scan64, _, _ = _update(env, "scan", True, start, iterations, **overrides)
+    kernel64, _, _ = _update(env, "kernel", True, start, iterations, **overrides)
 
     def distance(a, b):
         return np.linalg.norm(a - b) / np.linalg.norm(a)
