@@ -34,6 +34,7 @@ import jax.numpy as jnp
 from tdpo_jax import devine, envs, explorer, rollout_kernel
 from tdpo_jax.baselines.brax_compat import ensure_device_put_replicated
 from tdpo_jax.bench import warp_peer
+from tdpo_jax.bench.rows import raw_row
 from tdpo_jax.config import for_env, parse_env_options
 from tdpo_jax.iteration import (
     init_train_state,
@@ -117,7 +118,7 @@ def raw_env(
     if settle_steps:
         states, _ = jax.jit(scan, static_argnums=1)(states, settle_steps)
     compile_s, run_s = timed(jax.jit(lambda s: scan(s, steps)[1]), states, repeats=repeats)
-    return _raw_row(env_name, lanes, steps, settle_steps, compile_s, run_s)
+    return raw_row(env_name, lanes, steps, settle_steps, compile_s, run_s)
 
 
 def raw_kernel(
@@ -135,7 +136,7 @@ def raw_kernel(
         env, params, k, times, greedy, horizon=total, discount=0.99, window=0
     ).discounted_return)  # fmt: skip
     compile_s, run_s = timed(fn, keys, repeats=repeats)
-    row = _raw_row(env_name, lanes, total, settle_steps, compile_s, run_s)
+    row = raw_row(env_name, lanes, total, settle_steps, compile_s, run_s)
     return {**row, "settle_timed": True}
 
 
@@ -144,21 +145,6 @@ def _env_and_initial_policy(env_name: str, overrides: dict) -> tuple[Any, dict]:
     env = envs.make(env_name, **overrides)
     config, hparams = for_env(env)
     return env, init_train_state(env, config, jax.random.PRNGKey(0), hparams).params
-
-
-def _raw_row(
-    env_name: str, lanes: int, steps: int, settle_steps: int, compile_s: float, run_s: float
-) -> dict:
-    """One raw-throughput row: `steps` timed batched steps of `lanes` lanes took `run_s`."""
-    return {
-        "env": env_name,
-        "lanes": lanes,
-        "steps": steps,
-        "settle_steps": settle_steps,
-        "compile_s": compile_s,
-        "env_steps_per_s": lanes * steps / run_s,
-        "step_latency_us": 1e6 * run_s / steps,
-    }
 
 
 def tdpo_phases(env_name: str, overrides: dict, settings: dict, repeats: int) -> dict:

@@ -32,6 +32,7 @@ import mujoco
 import numpy as np
 
 from tdpo_jax import envs
+from tdpo_jax.bench.rows import raw_row
 
 INSTALL_HINT = "pip install -e '.[warp]' (mujoco-warp and warp-lang)"
 
@@ -105,14 +106,7 @@ def raw_warp(
         overflow = int(np.count_nonzero(d.overflow.numpy()))
     if overflow:
         raise RuntimeError(f"MuJoCo Warp overflowed its buffers in {overflow} of {lanes} worlds")
-    return {
-        "env": env_name,
-        "lanes": lanes,
-        "steps": steps,
-        "settle_steps": settle_steps,
-        "compile_s": compile_s,
-        "env_steps_per_s": lanes * steps / run_s,
-        "step_latency_us": 1e6 * run_s / steps,
+    return raw_row(env_name, lanes, steps, settle_steps, compile_s, run_s) | {
         "physics_steps_per_env_step": physics_per_env_step,
         "warp_device": str(device),
         "physics_only": True,
