@@ -35,8 +35,9 @@ import jax
 import jax.numpy as jnp
 import tyro
 
+from tdpo_jax.bench import greedy_rollout
 from tdpo_jax.compare import make_env
-from tdpo_jax.policy import apply_policy, init_policy
+from tdpo_jax.policy import init_policy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,18 +69,7 @@ def step_latency_s(env_name: str, env_options: tuple[str, ...], lanes: int, args
     """Seconds per batched greedy step of `lanes` lanes of the env (module docstring)."""
     env = make_env(env_name, env_options)
     params = init_policy(jax.random.PRNGKey(0), env.observation_size, env.action_size)
-
-    def scan(states, length: int):
-        def step(state, _):
-            state = jax.vmap(env.step)(state, apply_policy(params, state.obs))
-            return state, state.reward
-
-        states, rewards = jax.lax.scan(step, states, None, length=length)
-        return states, jnp.sum(rewards, axis=0)
-
-    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(1), lanes))
-    if args.settle_steps:
-        states, _ = jax.jit(scan, static_argnums=1)(states, args.settle_steps)
+    scan, states = greedy_rollout(env, params, lanes, args.settle_steps)
     # the final states too: where the reward does not depend on the state (Brax's
     # inverted_pendulum pays 1 a step), XLA would otherwise drop the physics as dead code
     run = jax.jit(lambda s: jax.tree.map(jnp.sum, scan(s, args.steps)))

@@ -20,3 +20,5 @@ git rev-parse HEAD 2>/dev/null | tee "$OUT/commit.txt"
 python3 -c "import jax, mujoco; print('jax', jax.__version__, 'mujoco', mujoco.__version__)" \
   | tee -a "$OUT/nvidia_smi.txt"
 quiet() { grep --line-buffered -v -i 'warp'; }  # mujoco.mjx's "Failed to import warp" lines
+# each line prefixed with the seconds since the call's script started
+stamp() { while IFS= read -r line; do printf '[%4d s] %s\n' "$SECONDS" "$line"; done; }

@@ -10,7 +10,6 @@ source "$(dirname "$0")/prelude.sh"
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
 export XLA_FLAGS=${E2_XLA_FLAGS:-${XLA_FLAGS:-}}
 echo "xla_flags: $XLA_FLAGS" | tee -a "$OUT/nvidia_smi.txt"
-stamp() { while IFS= read -r line; do printf '[%4d s] %s\n' "$SECONDS" "$line"; done; }
 first=${E2_FIRST_SEED:-0} seeds=${E2_SEEDS:-8} group=${E2_SEED_GROUP:-${E2_SEEDS:-8}}
 for ((f = first; f < first + seeds; f += group)); do
   n=$(( first + seeds - f < group ? first + seeds - f : group ))

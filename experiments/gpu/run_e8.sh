@@ -8,7 +8,6 @@
 # Carry .whl and .whl_baselines (run_bench.sh says how to download them); ~5-8 minutes.
 source "$(dirname "$0")/prelude.sh"
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
-stamp() { while IFS= read -r line; do printf '[%4d s] %s\n' "$SECONDS" "$line"; done; }
 E8_SEQUENTIAL=ppo PY=python3 COMPARE_OUT="$OUT/compare" timeout "${E8_LIMIT:-480}" \
   bash experiments/run_comparisons.sh e8_pendulum e8_nlr_v1 2>&1 | quiet | stamp \
   | tee -a "$OUT/e8.log"

@@ -99,10 +99,19 @@ def raw_env(
 ) -> dict:
     """Raw greedy-rollout throughput and per-batched-step latency of `env_name` at `lanes`.
 
-    The timed scan starts after `settle_steps` untimed steps from reset: the leg falls for its
-    first ~0.3 s (1200 steps at 4 kHz) and the contact solver only works once it has landed.
+    The timed scan starts after `settle_steps` untimed steps from reset (`greedy_rollout`).
     """
     env, params = _env_and_initial_policy(env_name, overrides)
+    scan, states = greedy_rollout(env, params, lanes, settle_steps)
+    compile_s, run_s = timed(jax.jit(lambda s: scan(s, steps)[1]), states, repeats=repeats)
+    return raw_row(env_name, lanes, steps, settle_steps, compile_s, run_s)
+
+
+def greedy_rollout(env: Any, params: Any, lanes: int, settle_steps: int = 0):
+    """(scan, states): `scan(states, length)` → (final states, reward sum per lane), a vmapped
+    `lax.scan` of env steps under the greedy policy `params`, and `lanes` states from reset
+    (key 1) after `settle_steps` untimed steps (the leg falls for its first ~0.3 s, 1200 steps
+    at 4 kHz, and the contact solver only works once it has landed)."""
 
     def scan(states, length: int):
         def step(state, _):
@@ -117,8 +126,7 @@ def raw_env(
     states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(1), lanes))
     if settle_steps:
         states, _ = jax.jit(scan, static_argnums=1)(states, settle_steps)
-    compile_s, run_s = timed(jax.jit(lambda s: scan(s, steps)[1]), states, repeats=repeats)
-    return raw_row(env_name, lanes, steps, settle_steps, compile_s, run_s)
+    return scan, states
 
 
 def raw_kernel(
