@@ -71,8 +71,12 @@ class LaneModel(NamedTuple):
         transition as the env's `step`, written on [B] leaves with elementwise ops only.
       tables: constant arrays that `step` indexes with per-lane integer vectors (`table[i, j]`:
         inside the kernel a Pallas ref, outside a jax.Array: the same expression serves both).
+      gpu_default: whether `rollout="auto"` runs this env in the kernel on a GPU. Set only where a
+        GPU measurement found the kernel faster than the scan (BENCHMARKS.md): an env that can
+        run in the kernel is not for that faster there.
     """
 
     to_lanes: Callable[[Any], Any]
     step: Callable[[Any, tuple, Any, tuple], tuple[Any, tuple, Any, Any]]
     tables: tuple = ()
+    gpu_default: bool = False

@@ -74,7 +74,9 @@ def lane_model(env: Any) -> LaneModel | None:
     if env.config.physics != "fused":
         return None
     step = functools.partial(_outer_step, env)
-    return LaneModel(to_lanes=to_lanes, step=step, tables=(env._noise,))
+    # gpu_default: the kernel with one lane a program ran the reference iteration in 0.154 s
+    # against the scan's 0.903 s on an H200, the same update (BENCHMARKS.md, 2026-12-25)
+    return LaneModel(to_lanes=to_lanes, step=step, tables=(env._noise,), gpu_default=True)
 
 
 def _outer_step(env: Any, s: LegLanes, action: tuple, t: Any, tables: tuple) -> tuple:

@@ -1,25 +1,39 @@
 #!/bin/bash
-# The reference's whole leg run (19,840 iterations, 4·10¹⁰ counted steps) with the default scan
-# rollouts and the accelerator's default Newton loop (scan3; the kernel measured slower on a GPU,
-# BENCHMARKS.md), continued across device calls.
-# The run directory lives in .runs/leg_headline (git-ignored:
-# `echo /.runs/ >> .git/info/exclude`); carry .whl and .runs, and after each call unpack the
-# returned archive over .runs here:  tar xzf <files_at>/leg_headline.tgz
-# A call trains for HEADLINE_SECONDS (default 500), then SIGTERM checkpoints the run (exit 143)
-# and the archive goes back; the next call resumes from the latest checkpoint, bit-identically.
+# The reference's whole leg run (19,840 iterations, 4·10¹⁰ counted steps), continued across device
+# calls. On a GPU the default rollout ("auto") runs the leg in the rollout kernel, one lane a
+# program: 0.156 s an iteration on an H100 against the scan's ~0.9 (BENCHMARKS.md).
+# The run directory lives in .runs/leg_headline (git-ignored).
+# The run so far is committed as experiments/results/leg_headline/run.tgz: a call that finds no
+# run in .runs starts from it, so the first call of a session carries .whl alone; later calls on
+# the same warm machine find .runs there. After each call, here:
+#   tar xzf <files_at>/leg_headline.tgz && cp <files_at>/leg_headline.tgz \
+#     experiments/results/leg_headline/run.tgz   (and commit it, with the call's headline.log)
+# A call trains for HEADLINE_SECONDS (default 500), then SIGTERM checkpoints the run (exit 124
+# from timeout) and the archive goes back; the next call resumes from the latest checkpoint,
+# bit-identically. --chunk 64 compiles one program (the default compiles a one-iteration chunk
+# first, ~100 s more with the kernel), and the compilation cache travels in .runs/jax_cache, so
+# a call on the card of the call before skips the compile.
 source "$(dirname "$0")/prelude.sh"
-RUN=.runs/leg_headline
+RUN=.runs/leg_headline  # HEADLINE_ARGS: more train options for a new run
+SAVED=experiments/results/leg_headline/run.tgz
 SECONDS_FOR_TRAINING=${HEADLINE_SECONDS:-500}
-SEEDS_NOTE="seed 0"
+export JAX_COMPILATION_CACHE_DIR=$PWD/.runs/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
+if [ ! -f "$RUN/config.json" ] && [ -f "$SAVED" ]; then
+  tar xzf "$SAVED" && echo "continuing the committed run ($SAVED)"
+fi
 if [ -f "$RUN/config.json" ]; then
-  CMD=(python3 -m tdpo_jax.train --resume "$RUN" --iterations 19840 --log none)
+  CMD=(python3 -m tdpo_jax.train --resume "$RUN" --iterations 19840 --log none --chunk 64)
 else
   mkdir -p .runs
-  CMD=(python3 -m tdpo_jax.train --env leg --iterations 19840 --seed 0
-       --run-dir "$RUN" --checkpoint-every-s 120 --log none)
+  CMD=(python3 -m tdpo_jax.train --env leg --iterations 19840 --seed 0 --chunk 64
+       --run-dir "$RUN" --checkpoint-every-s 120 --log none ${HEADLINE_ARGS:-})
 fi
 echo "${CMD[@]}" | tee "$OUT/headline_command.txt"
 timeout -s TERM "$SECONDS_FOR_TRAINING" "${CMD[@]}" 2>&1 | quiet | tail -n 200 > "$OUT/headline.log"
-echo "exit ${PIPESTATUS[0]} ($SEEDS_NOTE)" | tee -a "$OUT/headline.log"
-tar czf "$OUT/leg_headline.tgz" .runs/leg_headline
+echo "exit ${PIPESTATUS[0]} (seed 0)" | tee -a "$OUT/headline.log"
+tar czf "$OUT/leg_headline.tgz" "$RUN"
+# the cache goes back only while small enough to carry with the tree (64 MiB a call)
+cache_mib=$(du -sm .runs/jax_cache 2>/dev/null | cut -f1)
+echo "compilation cache: ${cache_mib:-0} MiB" | tee -a "$OUT/headline.log"
+[ "${cache_mib:-99}" -le 12 ] && tar czf "$OUT/jax_cache.tgz" .runs/jax_cache
 ls -la "$OUT"

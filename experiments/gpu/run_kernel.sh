@@ -18,24 +18,23 @@ stage() { capped kernel_campaign.py kernel_campaign.log "$@"; }  # a compile tha
 profile() { STAGE_CAP=${STAGE_CAP:-150} capped step_profile.py step_profile.log "$@"; }
 if [ $# -gt 0 ]; then stage "$@"; exit; fi
 GRAPHS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL
+if [ "${ONELANE_FIRST:-1}" = 1 ]; then
+  # The one-lane kernel (rollout_block=1), the GPU default for the leg since 2026-12-25 (H200:
+  # 16.3 µs a raw 504-lane step with 1 warp, against the scan's 57.2; BENCHMARKS.md). Not measured
+  # then: more warps a program, the pendulum (auto keeps its scan until this says otherwise), and
+  # the scan and kernel iterations in one process (the 2026-12-25 stage ran out of its cap).
+  STAGE_CAP=300 stage --tag onelane --envs leg --sections iteration --methods scan kernel \
+    --rollout-block 1
+  STAGE_CAP=240 stage --tag onelane --envs pendulum --sections raw --lanes 504 --variants 1x1 1x2
+  STAGE_CAP=240 stage --tag onelane_warps --envs leg --sections raw --lanes 504 --variants 1x2 1x4
+  [ "${ONELANE_ONLY:-0}" = 1 ] && exit
+fi
 if [ "${TIME_UNROLL_FIRST:-1}" = 1 ]; then
-  # Two ways to fewer launches a step, each stage capped, the timings before the profiles:
-  # 1. the kernel with one lane a program (rollout_block=1, variants 1xWARPS): the state scalars,
-  #    the policy's hidden units along the vectors, the Newton loop with its early exit (the
-  #    kernel's default). The 32-lane blocks were slower than the scan: every warp did the whole
-  #    physics of its block and the step did not fit the instruction cache (BENCHMARKS.md). The
-  #    stage's scan (the default scan3 physics, one step a trip) is the baseline of both.
-  # 2. the rollout's time loop with 2 or 4 steps written out per trip (TDPOConfig.scan_unroll):
-  #    the profile of 2026-12-24 found 9 copies of loop-carried buffers per step and launches per
-  #    loop trip; fewer trips of the time loop may halve both. Raw steps, then iterations.
-  STAGE_CAP=240 stage --tag onelane --envs leg --sections raw --lanes 504 --variants 1x1 1x2 1x4
-  if python3 -c "import json, sys; e = json.load(open('$OUT/kernel_campaign.json')).get(
-      'raw_leg_504_onelane', {}); sys.exit(not any(v < e['scan_us_per_step'] for k, v in
-      e.items() if k.startswith('kernel_1x') and k.endswith('_us_per_step')))" 2>/dev/null; then
-    # a one-lane kernel beat the scan's raw step: the reference iteration with it (4 warps)
-    STAGE_CAP=180 stage --tag onelane --envs leg --sections iteration --methods scan kernel \
-      --rollout-block 1
-  fi
+  # The scan's time loop with 2 or 4 steps written out per trip (TDPOConfig.scan_unroll): the
+  # profile of 2026-12-24 found 9 copies of loop-carried buffers per step and launches per loop
+  # trip; fewer trips of the time loop may halve both. Raw steps, then iterations, each stage
+  # capped, the timings before the profiles. (This block first ran the one-lane kernel, measured
+  # on 2026-12-25: ONELANE_FIRST above has what is left of it.)
   for unroll in 2 4; do
     STAGE_CAP=150 stage --tag scan3_unroll$unroll --env-option fused_loop=scan3 \
       --scan-unroll $unroll --envs leg --sections raw --lanes 504 --variants

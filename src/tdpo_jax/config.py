@@ -23,7 +23,7 @@ from tdpo_jax.rollout_kernel import BLOCK_RULE, valid_block
 
 PerturbationMode = Literal["reference", "coverage"]
 BranchSampling = Literal["horizon", "alive", "rewrap"]
-RolloutMethod = Literal["scan", "kernel"]
+RolloutMethod = Literal["auto", "scan", "kernel"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,18 +76,22 @@ class TDPOConfig:
     """γ of the logged normalised payoff: the env's own metric when it trains with another γ
     (e.g. the stand-up pendulums train at 0.95 and are scored at 0.99). None: `discount`. Not a
     training setting; static because it is the env's constant."""
-    rollout: RolloutMethod = "scan"
+    rollout: RolloutMethod = "auto"
     """How the DeVine and line-search rollouts run: 'scan', a vmapped `lax.scan` over time (any
     Brax env, any device); 'kernel', one Pallas kernel that keeps all T steps on the device
     (`rollout_kernel`: envs with a lane model, i.e. the leg with fused physics and the pendulum
-    family; Triton on a GPU, interpreted through XLA on a CPU, where it is no faster)."""
+    family; Triton on a GPU, interpreted through XLA on a CPU, where it is no faster); 'auto',
+    the kernel on a GPU for the leg with fused physics (an iteration 0.15 s against the scan's
+    0.90 s on one H200), the scan elsewhere and whenever scan_unroll or lane_devices ask for it
+    (`rollout_kernel.uses_kernel`)."""
     scan_unroll: int = 1
     """Time steps written out per trip of the scan's time loop (rollout='scan' only; the same
     results): fewer loop trips, each with its own launches and carry copies on a GPU, for a
     longer compile. 1: one step a trip."""
-    rollout_block: int = 32
+    rollout_block: int | None = None
     """Lanes per program of the rollout kernel (a power of 2 ≥ 16, or 1: one lane a program, the
-    policy's hidden units along the vectors); rollout='kernel' only."""
+    policy's hidden units along the vectors); the kernel only. None: 1 on a GPU (the fastest
+    measured), 32 interpreted on a CPU."""
     lane_devices: int = 1
     """Local devices one run's DeVine and line-search rollouts are split over
     (`sharding.vmap_lanes`; 1: one device). The reductions stay exact sums, added in another
@@ -203,15 +207,15 @@ def validate_config(config: TDPOConfig) -> None:
         "line_search_num_coefs": (lambda v: v >= 2, "≥ 2 (the smallest set is {1, 0})"),
         "line_search_states": (lambda v: v >= 1, "≥ 1"),
         "scan_unroll": (
-            lambda v: v >= 1 and (v == 1 or config.rollout == "scan"),
+            lambda v: v >= 1 and (v == 1 or config.rollout != "kernel"),
             "an integer ≥ 1, and 1 with rollout='kernel' (its time loop is the kernel's own)",
         ),
         "rollout_block": (
-            valid_block,
-            f"{BLOCK_RULE} (lanes per program of the rollout kernel)",
+            lambda v: v is None or valid_block(v),
+            f"None or {BLOCK_RULE} (lanes per program of the rollout kernel)",
         ),
         "lane_devices": (
-            lambda v: v >= 1 and (v == 1 or config.rollout == "scan"),
+            lambda v: v >= 1 and (v == 1 or config.rollout != "kernel"),
             "≥ 1 local devices, and 1 with rollout='kernel' (its lanes are not split yet)",
         ),
     }

@@ -163,7 +163,7 @@ def sample(
             unroll=config.scan_unroll,
         )
 
-    if config.rollout == "kernel":
+    if rollout_kernel.uses_kernel(config, env):
         lanes = rollout_kernel.lane_rollout_fn(
             env,
             params,

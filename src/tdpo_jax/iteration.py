@@ -116,7 +116,7 @@ def make_iteration(
     env: Env, config: TDPOConfig
 ) -> Callable[[TrainState, HParams], tuple[TrainState, IterationMetrics]]:
     """Returns the pure `iteration(state, hparams) -> (state, metrics)`."""
-    if config.rollout == "kernel":
+    if rollout_kernel.uses_kernel(config, env):
         rollout_kernel.lane_model(env)  # refuses an env the kernel cannot run, before tracing
     increment = steps_per_iteration(config, env.action_size)
 

@@ -73,7 +73,7 @@ def line_search(
         return result.discounted_return
 
     def score_states(coef: jax.Array) -> jax.Array:  # [S], lanes over config.lane_devices
-        if config.rollout == "kernel":  # one kernel per coefficient (vmap adds it to the grid)
+        if rollout_kernel.uses_kernel(config, env):  # one kernel a coefficient (vmap: the grid)
             candidate = unravel(flat + coef * step_scale * direction)
             greedy = jnp.zeros((state_keys.shape[0], env.action_size), flat.dtype)
             times = jnp.zeros((state_keys.shape[0], 1), jnp.int32)

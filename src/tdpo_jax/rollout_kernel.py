@@ -26,7 +26,11 @@ from brax.envs.base import Env
 from tdpo_jax.policy import Params
 from tdpo_jax.rollout import RolloutResult
 
-DEFAULT_BLOCK = 32  # lanes per program; ≥ 16 for Triton's dot, or 1
+# Lanes per program when none is given: one lane a program on a GPU, where it ran the leg's step
+# in 16 µs against the scan's 57 µs in the same run (blocks of 32 had been slower than the scan,
+# BENCHMARKS.md); interpreted on a CPU the programs run one after another, so there blocks of 32
+# (≥ 16 for Triton's dot).
+GPU_BLOCK, INTERPRETED_BLOCK = 1, 32
 MIN_DOT = 16  # Triton's smallest dot dimension
 BLOCK_RULE = f"1 or a power of 2 ≥ {MIN_DOT}"  # the lanes per program `valid_block` accepts
 # The hidden layers' products: "ieee" in float32 FMAs; "tf32x3" on tensor cores as three TF32
@@ -48,6 +52,26 @@ def lane_model(env: Env) -> Any:
 def supports(env: Env) -> bool:
     """Whether `env` has a lane model (the kernel can run it)."""
     return callable(getattr(env, "lane_model", None)) and env.lane_model() is not None
+
+
+def uses_kernel(config: Any, env: Env, backend: str | None = None) -> bool:
+    """Whether a `TDPOConfig`'s rollouts run in the kernel for `env` on `backend` (JAX's default
+    backend when None): `rollout="kernel"` always; `"auto"` on a GPU for an env whose lane model
+    says the kernel is faster there (`LaneModel.gpu_default`), unless a setting only the scan has
+    is asked for (`scan_unroll` > 1, `lane_devices` > 1); `"scan"` never."""
+    if config.rollout != "auto":
+        return config.rollout == "kernel"
+    if (backend or jax.default_backend()) != "gpu" or config.scan_unroll > 1:
+        return False
+    model = env.lane_model() if callable(getattr(env, "lane_model", None)) else None
+    return model is not None and model.gpu_default and config.lane_devices == 1
+
+
+def default_block(interpret: bool | None = None) -> int:
+    """Lanes per program when none is given (`GPU_BLOCK` compiled, `INTERPRETED_BLOCK`
+    interpreted); `interpret` as `rollouts` (default: on a CPU backend)."""
+    interpret = jax.default_backend() == "cpu" if interpret is None else interpret
+    return INTERPRETED_BLOCK if interpret else GPU_BLOCK
 
 
 def valid_block(block: int) -> bool:
@@ -126,7 +150,7 @@ def rollouts(
     discount: jax.Array | float,
     window: int,
     payoff_discount: jax.Array | float | None = None,
-    block: int = DEFAULT_BLOCK,
+    block: int | None = None,
     num_warps: int | None = None,
     hoist_weights: bool = False,
     dot_precision: str = "ieee",
@@ -144,7 +168,7 @@ def rollouts(
       block: lanes per program: a power of 2 ≥ 16 (the lanes along the vectors, the hidden
         layers as dots), or 1 (one lane a program: the state scalars, the hidden units along the
         vectors, so the warps share the policy's products instead of each doing all the physics
-        of a block of lanes; `dot_precision` does not apply).
+        of a block of lanes; `dot_precision` does not apply). None: `default_block`.
       num_warps: Triton warps per program (None: Triton's default).
       hoist_weights: load the policy weights into registers once, before the time loop, instead
         of from the (L1-cached) refs at every step; more registers per thread.
@@ -157,11 +181,12 @@ def rollouts(
     from jax.experimental import pallas as pl  # imported here: only kernel users need Pallas
 
     model = lane_model(env)
+    interpret = jax.default_backend() == "cpu" if interpret is None else interpret
+    block = default_block(interpret) if block is None else block
     if not valid_block(block):
         raise ValueError(f"block must be {BLOCK_RULE}, got {block}")
     if dot_precision not in DOT_PRECISIONS:
         raise ValueError(f"dot_precision must be one of {DOT_PRECISIONS}, got {dot_precision!r}")
-    interpret = jax.default_backend() == "cpu" if interpret is None else interpret
     precision = (
         jax.lax.DotAlgorithmPreset.TF32_TF32_F32_X3
         if dot_precision == "tf32x3" and not interpret

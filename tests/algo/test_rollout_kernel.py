@@ -261,3 +261,24 @@ def test_kernel_refuses_what_it_cannot_run():
         rollout_kernel.rollouts(pendulum, params, keys, jnp.zeros((2, 1), jnp.int32),
                                 jnp.zeros((2, 1)), horizon=5, discount=0.99, window=1,
                                 dot_precision="bf16")  # fmt: skip
+
+
+def test_auto_runs_the_kernel_only_on_a_gpu_where_it_was_measured_faster():
+    leg, pendulum = envs.make("leg"), envs.make("pendulum")
+    auto = for_env(leg)[0]
+    assert auto.rollout == "auto" and auto.rollout_block is None
+    assert rollout_kernel.uses_kernel(auto, leg, backend="gpu")
+    assert not rollout_kernel.uses_kernel(auto, leg, backend="cpu")
+    assert not rollout_kernel.uses_kernel(auto, leg)  # this machine: a CPU
+    # the pendulums have a lane model, but no GPU measurement found their kernel faster
+    assert not rollout_kernel.uses_kernel(for_env(pendulum)[0], pendulum, backend="gpu")
+    mjx_leg = envs.make("leg", physics="mjx")  # no lane model
+    assert not rollout_kernel.uses_kernel(for_env(mjx_leg)[0], mjx_leg, backend="gpu")
+    # settings only the scan has keep the scan
+    for scan_only in ({"scan_unroll": 2}, {"lane_devices": 2}):
+        assert not rollout_kernel.uses_kernel(for_env(leg, **scan_only)[0], leg, backend="gpu")
+    # the explicit names are obeyed on any backend
+    assert rollout_kernel.uses_kernel(for_env(pendulum, rollout="kernel")[0], pendulum)
+    assert not rollout_kernel.uses_kernel(for_env(leg, rollout="scan")[0], leg, backend="gpu")
+    assert rollout_kernel.default_block(interpret=False) == 1
+    assert rollout_kernel.default_block(interpret=True) == 32

@@ -251,7 +251,7 @@ def _tdpo_overrides(args: Any) -> dict[str, Any]:
 
 
 def _new_run(args: Any, options: Any) -> None:
-    from tdpo_jax import envs
+    from tdpo_jax import envs, rollout_kernel
     from tdpo_jax.config import for_env
     from tdpo_jax.sharding import describe_devices, lane_mesh
     from tdpo_jax.train.run import run_training
@@ -276,7 +276,8 @@ def _new_run(args: Any, options: Any) -> None:
     if iterations is None and args.num_timesteps is None:
         iterations = 100
     devices = describe_devices(lane_mesh(config.lane_devices).devices.flat)
-    print(f"tdpo_jax: env {env_name} on {devices}")
+    rollouts = "kernel" if rollout_kernel.uses_kernel(config, env) else "scan"
+    print(f"tdpo_jax: env {env_name} on {devices}, {rollouts} rollouts")
     print("config: " + json.dumps(dataclasses.asdict(config)))
     print("hparams: " + json.dumps(hparams._asdict()))
     run_training(
