@@ -72,8 +72,8 @@ class LaneModel(NamedTuple):
       tables: constant arrays that `step` indexes with per-lane integer vectors (`table[i, j]`:
         inside the kernel a Pallas ref, outside a jax.Array: the same expression serves both).
       gpu_default: whether `rollout="auto"` runs this env in the kernel on a GPU. Set only where a
-        GPU measurement found the kernel faster than the scan (BENCHMARKS.md): an env that can
-        run in the kernel is not for that faster there.
+        GPU measurement found the kernel faster than the scan (BENCHMARKS.md): being able to run
+        in the kernel does not make an env faster there.
     """
 
     to_lanes: Callable[[Any], Any]
