@@ -8,6 +8,8 @@ smoothed, with the raw value in brackets where it was given): −72.3 at 0.04 G 
 
     python experiments/leg_learning_curve.py experiments/results/leg_fused_h200/train \
         --out experiments/results/leg_fused_h200/learning_curve_vs_reference.png
+
+Several run directories draw several runs (`--labels` names them; default: the folder names).
 """
 
 from __future__ import annotations
@@ -41,17 +43,26 @@ def smooth(values: np.ndarray, weight: float = 0.9) -> np.ndarray:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run_dir", type=Path, help="a run directory with metrics.jsonl")
+    parser.add_argument("run_dirs", type=Path, nargs="+", help="run directories with metrics.jsonl")
+    parser.add_argument("--labels", nargs="+", help="one label per run directory")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--title", default="TDPO on the 4 kHz leg, from scratch")
     args = parser.parse_args()
-    rows = [json.loads(line) for line in (args.run_dir / "metrics.jsonl").read_text().splitlines()]
-    steps = np.array([r["counted_steps"] for r in rows], float)
-    payoff = np.array([r["normalized_payoff"] for r in rows])
+    labels = args.labels or [d.name for d in args.run_dirs]
+    if len(labels) != len(args.run_dirs):
+        parser.error(f"--labels names {len(labels)} runs, but {len(args.run_dirs)} were given")
+    runs = []
+    for run_dir in args.run_dirs:
+        lines = (run_dir / "metrics.jsonl").read_text().splitlines()
+        rows = [json.loads(line) for line in lines]
+        steps = np.array([r["counted_steps"] for r in rows], float)
+        runs.append((steps, np.array([r["normalized_payoff"] for r in rows])))
     fig, (full, zoom) = plt.subplots(1, 2, figsize=(12, 4.5))
+    colors = ["tab:blue", "tab:green", "tab:purple", "tab:brown"]
     for ax in (full, zoom):
-        ax.plot(steps / 1e9, payoff, color="tab:blue", alpha=0.35, lw=0.8, label="ours (raw)")
-        ax.plot(steps / 1e9, smooth(payoff), color="tab:blue", lw=2, label="ours (EMA 0.9)")
+        for (steps, payoff), label, color in zip(runs, labels, colors * len(runs), strict=False):
+            ax.plot(steps / 1e9, payoff, color=color, alpha=0.35, lw=0.8)
+            ax.plot(steps / 1e9, smooth(payoff), color=color, lw=2, label=f"{label} (EMA 0.9)")
         ref_x = np.array([p[0] for p in REFERENCE]) / 1e9
         ax.plot(ref_x, [p[1] for p in REFERENCE], "o-", color="tab:orange",
                 label="reference (smoothed)")  # fmt: skip
@@ -61,17 +72,20 @@ def main() -> None:
         ax.set_xlabel("counted steps (G): base-trajectory steps, 252 × 8000 per iteration")
         ax.set_ylabel("normalised discounted payoff")
         ax.grid(alpha=0.3)
+    last = max(steps[-1] for steps, _ in runs)
     full.set_xscale("log")
-    full.set_title("whole reference run (log scale)")
-    zoom.set_xlim(0, max(2.2, steps[-1] / 1e9 * 1.1))
-    zoom.set_title(f"first {steps[-1] / 1e9:.2f} G: {len(rows)} iterations")
+    full.set_title("whole reference run (log scale); thin lines: raw")
+    zoom.set_xlim(0, max(2.2, last / 1e9 * 1.1))
+    zoom.set_title(f"first {last / 1e9:.2f} G")
     zoom.legend(loc="lower right")
     fig.suptitle(args.title)
     fig.tight_layout()
     fig.savefig(args.out, dpi=120)
-    print(f"{len(rows)} iterations, {steps[-1]:.3g} counted steps: payoff {payoff[0]:.2f} → "
-          f"{payoff[-1]:.2f} (best {payoff.max():.2f}, EMA {smooth(payoff)[-1]:.2f}); "
-          f"figure {args.out}")  # fmt: skip
+    for (steps, payoff), label in zip(runs, labels, strict=True):
+        print(f"{label}: {len(steps)} iterations, {steps[-1]:.3g} counted steps: payoff "
+              f"{payoff[0]:.2f} → {payoff[-1]:.2f} (best {payoff.max():.2f}, EMA "
+              f"{smooth(payoff)[-1]:.2f})")  # fmt: skip
+    print(f"figure {args.out}")
 
 
 if __name__ == "__main__":
