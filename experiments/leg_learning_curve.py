@@ -15,6 +15,7 @@ Several run directories draw several runs (`--labels` names them; default: the f
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 from pathlib import Path
 
@@ -60,7 +61,7 @@ def main() -> None:
     fig, (full, zoom) = plt.subplots(1, 2, figsize=(12, 4.5))
     colors = ["tab:blue", "tab:green", "tab:purple", "tab:brown"]
     for ax in (full, zoom):
-        for (steps, payoff), label, color in zip(runs, labels, colors * len(runs), strict=False):
+        for (steps, payoff), label, color in zip(runs, labels, itertools.cycle(colors)):
             ax.plot(steps / 1e9, payoff, color=color, alpha=0.35, lw=0.8)
             ax.plot(steps / 1e9, smooth(payoff), color=color, lw=2, label=f"{label} (EMA 0.9)")
         ref_x = np.array([p[0] for p in REFERENCE]) / 1e9

@@ -38,9 +38,19 @@ BLOCK_RULE = f"1 or a power of 2 ≥ {MIN_DOT}"  # the lanes per program `valid_
 DOT_PRECISIONS = ("ieee", "tf32x3")
 
 
+def _lane_model_or_none(env: Env) -> Any:
+    """`env.lane_model()` where the env has that method, else None."""
+    return env.lane_model() if callable(getattr(env, "lane_model", None)) else None
+
+
+def _interpreted(interpret: bool | None) -> bool:
+    """`interpret` as given, or (None) whether JAX's default backend is a CPU."""
+    return jax.default_backend() == "cpu" if interpret is None else interpret
+
+
 def lane_model(env: Env) -> Any:
     """`env`'s `LaneModel`; raises a ValueError saying so when it has none."""
-    model = env.lane_model() if callable(getattr(env, "lane_model", None)) else None
+    model = _lane_model_or_none(env)
     if model is None:
         raise ValueError(
             f"rollout='kernel' needs an env with a lane model (the leg with fused physics and the "
@@ -51,7 +61,7 @@ def lane_model(env: Env) -> Any:
 
 def supports(env: Env) -> bool:
     """Whether `env` has a lane model (the kernel can run it)."""
-    return callable(getattr(env, "lane_model", None)) and env.lane_model() is not None
+    return _lane_model_or_none(env) is not None
 
 
 def uses_kernel(config: Any, env: Env, backend: str | None = None) -> bool:
@@ -63,15 +73,14 @@ def uses_kernel(config: Any, env: Env, backend: str | None = None) -> bool:
         return config.rollout == "kernel"
     if (backend or jax.default_backend()) != "gpu" or config.scan_unroll > 1:
         return False
-    model = env.lane_model() if callable(getattr(env, "lane_model", None)) else None
+    model = _lane_model_or_none(env)
     return model is not None and model.gpu_default and config.lane_devices == 1
 
 
 def default_block(interpret: bool | None = None) -> int:
     """Lanes per program when none is given (`GPU_BLOCK` compiled, `INTERPRETED_BLOCK`
     interpreted); `interpret` as `rollouts` (default: on a CPU backend)."""
-    interpret = jax.default_backend() == "cpu" if interpret is None else interpret
-    return INTERPRETED_BLOCK if interpret else GPU_BLOCK
+    return INTERPRETED_BLOCK if _interpreted(interpret) else GPU_BLOCK
 
 
 def valid_block(block: int) -> bool:
@@ -181,7 +190,7 @@ def rollouts(
     from jax.experimental import pallas as pl  # imported here: only kernel users need Pallas
 
     model = lane_model(env)
-    interpret = jax.default_backend() == "cpu" if interpret is None else interpret
+    interpret = _interpreted(interpret)
     block = default_block(interpret) if block is None else block
     if not valid_block(block):
         raise ValueError(f"block must be {BLOCK_RULE}, got {block}")
