@@ -10,7 +10,9 @@
 #     -d .whl -r experiments/gpu/wheels.txt
 # then run `bash experiments/gpu/run_bench.sh` there with .whl carried; results go to $OUT.
 # The comparisons' baselines (run_e2.sh, run_session.sh) also need rejax's wheels: the same
-# command with `-d .whl_baselines -r experiments/gpu/wheels_baselines.txt`, and carry both.
+# command with `-d .whl_baselines -r experiments/gpu/wheels_baselines.txt`, and carry both. Where
+# the tree and both folders are more than the 64 MiB a call carries, carry .whl on one call and
+# .whl_baselines on the next: a warm machine keeps carried paths the next call does not name.
 # Sections run cheapest first and every step writes its JSON, so a run cut short keeps the most.
 source "$(dirname "$0")/prelude.sh"  # wheels, PYTHONPATH, card and commit into $OUT; quiet()
 # 1. the leg: raw ceilings (default vs ours), a reference iteration, Brax PPO, 8 seeds (~6 min)
