@@ -15,6 +15,9 @@ _CACHE = os.environ.get("TDPO_JAX_TEST_CACHE") or str(
     Path(tempfile.gettempdir()) / f"tdpo_jax_test_cache_{os.getuid()}"
 )
 jax.config.update("jax_compilation_cache_dir", _CACHE)
+# and for the commands the tests run as child processes (train's --compile-cache auto takes it),
+# so that none of them writes a cache into the user's home
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 

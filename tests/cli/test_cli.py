@@ -2,8 +2,10 @@
 
 import functools
 import json
+import os
 
 import numpy as np
+import pytest
 from support import REPO
 from support.cli import run_module
 
@@ -64,6 +66,46 @@ def test_tiny_end_to_end_run(tmp_path):
     assert (run_dir / "checkpoint").is_dir()
 
 
+def test_compile_cache_setting_names_a_folder_or_none(tmp_path):
+    from tdpo_jax.cli import compile_cache_dir
+
+    home = {"XDG_CACHE_HOME": str(tmp_path)}
+    assert compile_cache_dir("off", "/given", home) is None
+    assert compile_cache_dir("auto", "/given", home) == "/given"  # JAX_COMPILATION_CACHE_DIR
+    assert compile_cache_dir("auto", None, home) == str(tmp_path / "tdpo_jax" / "jax")
+    assert compile_cache_dir("auto", None, {}).endswith("/.cache/tdpo_jax/jax")
+    assert compile_cache_dir(str(tmp_path / "new"), "/given", home) == str(tmp_path / "new")
+    (tmp_path / "file").write_text("")
+    with pytest.raises(ValueError, match="a file, not a folder"):
+        compile_cache_dir(str(tmp_path / "file"), None, home)
+    with pytest.raises(ValueError, match="valid: auto, off or a folder"):
+        compile_cache_dir(" ", None, home)
+
+
+def test_a_rerun_reads_its_chunk_from_the_compile_cache(tmp_path):
+    cache = tmp_path / "cache"
+    tiny = ["--env", "pendulum", "--iterations", "2", "--chunk", "2", "--horizon", "20",
+            "--num-pairs", "4", "--line-search-states", "2", "--log", "none",
+            "--compile-cache", str(cache)]  # fmt: skip
+    env = {**os.environ, "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+    first = run_module("tdpo_jax.train", *tiny, "--run-dir", str(tmp_path / "a"), env=env)
+    assert first.returncode == 0, first.stderr
+    assert f"compile cache: {cache}" in first.stdout
+    entries = sorted(path.name for path in cache.iterdir())
+    assert any(name.startswith("jit_chunk") for name in entries), entries
+    logged = {**env, "JAX_LOG_COMPILES": "1"}  # JAX then logs its cache hits as warnings
+    second = run_module("tdpo_jax.train", *tiny, "--run-dir", str(tmp_path / "b"), env=logged)
+    assert second.returncode == 0, second.stderr
+    assert "Persistent compilation cache hit for 'jit_chunk'" in second.stderr
+    rows = [
+        [json.loads(line) for line in (tmp_path / run / "metrics.jsonl").read_text().splitlines()]
+        for run in "ab"
+    ]
+    for row in (*rows[0], *rows[1]):  # the clocks differ; every number of the run is the same
+        del row["wall_time_s"], row["elapsed_s"]
+    assert rows[0] == rows[1]
+
+
 def test_unknown_env_is_a_clear_error():
     result = train_cli("--env", "nope", "--iterations", "1")
     assert result.returncode != 0
@@ -79,6 +121,8 @@ def test_invalid_options_are_clear_errors():
     assert "invalid discount=1.5" in bad_value.stderr and "0 < discount < 1" in bad_value.stderr
     bad_env_option = train_cli("--env", "pendulum", "--env-option", "nosuch=3")
     assert bad_env_option.returncode == 2 and "nosuch" in bad_env_option.stderr
+    bad_cache = train_cli("--env", "pendulum", "--compile-cache", "/dev/null")
+    assert bad_cache.returncode == 2 and "invalid --compile-cache '/dev/null'" in bad_cache.stderr
 
 
 def test_help_after_env_shows_that_envs_defaults():

@@ -231,3 +231,41 @@ def enable_x64(on: bool) -> None:
         import jax
 
         jax.config.update("jax_enable_x64", True)
+
+
+def compile_cache_dir(
+    setting: str, configured: str | None, environ: typing.Mapping[str, str]
+) -> str | None:
+    """Where JAX's persistent compilation cache goes for `--compile-cache SETTING`: "off" none;
+    "auto" the cache JAX already has (`JAX_COMPILATION_CACHE_DIR`, or set in code) or else
+    `$XDG_CACHE_HOME/tdpo_jax/jax` (default `~/.cache/...`); anything else is the folder."""
+    if setting == "off":
+        return None
+    if setting == "auto":
+        if configured:
+            return configured
+        base = environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        return os.path.join(base, "tdpo_jax", "jax")
+    if not setting.strip():
+        raise ValueError("invalid --compile-cache '' (valid: auto, off or a folder)")
+    if os.path.exists(setting) and not os.path.isdir(setting):
+        raise ValueError(
+            f"invalid --compile-cache {setting!r}: a file, not a folder (valid: auto, off or a "
+            "folder)"
+        )
+    return setting
+
+
+def use_compile_cache(setting: str) -> str | None:
+    """Points JAX's persistent compilation cache at `compile_cache_dir(setting, …)` (a JAX flag:
+    set only here, in the CLI) and returns the folder (None: off). A rerun or a `--resume` of the
+    same program on the same kind of device then reads its executable instead of compiling it
+    (the leg's chunk with the rollout kernel on an H200: 103 s, then 5-7 s; BENCHMARKS.md)."""
+    import jax
+    from jax.experimental.compilation_cache import compilation_cache
+
+    folder = compile_cache_dir(setting, jax.config.jax_compilation_cache_dir, os.environ)
+    if folder != jax.config.jax_compilation_cache_dir:
+        jax.config.update("jax_compilation_cache_dir", folder)
+        compilation_cache.reset_cache()  # JAX reads the folder once, at its first compile
+    return folder

@@ -26,6 +26,7 @@ from tdpo_jax.cli import (
     parse_args,
     parse_env_options,
     run_or_exit,
+    use_compile_cache,
 )
 
 
@@ -84,6 +85,14 @@ class RunArgs:
     env_option: tuple[str, ...] = ()
     """Environment config overrides as KEY=VALUE (e.g. --env-option dt=0.01 max_torque=1.5; a
     repeated --env-option adds to the earlier ones)."""
+    compile_cache: Annotated[
+        str,
+        _flag("Keep compiled programs in JAX's persistent compilation cache, so a rerun or a "
+              "--resume of the same settings on the same kind of device skips the compile: "
+              "'auto' uses the cache JAX is given (JAX_COMPILATION_CACHE_DIR) or else "
+              "~/.cache/tdpo_jax/jax ($XDG_CACHE_HOME), 'off' none, or a folder.",
+              "(default: auto)", "{auto,off,DIR}"),
+    ] = "auto"  # fmt: skip
 
 
 def run_flag_fields() -> list[tuple]:
@@ -235,6 +244,9 @@ def _run(args: Any, given: set[str]) -> None:
     if "log" in options:
         options["log"] = parse_log_targets(options["log"])
     checked = RunOptions(**options)  # bad options: one line, before anything is read or made
+    cache = use_compile_cache(args.compile_cache)
+    if cache is not None:
+        print(f"compile cache: {cache}")
     if args.resume is not None:
         _resume(args, options)  # the changes, applied to the run's own options
     else:
