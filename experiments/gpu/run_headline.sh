@@ -10,9 +10,9 @@
 #     experiments/results/leg_headline/run.tgz   (and commit it, with the call's headline.log)
 # A call trains for HEADLINE_SECONDS (default 500), then SIGTERM checkpoints the run (exit 124
 # from timeout) and the archive goes back; the next call resumes from the latest checkpoint,
-# bit-identically. --chunk 64 compiles one program (the default compiles a one-iteration chunk
-# first, ~100 s more with the kernel), and the compilation cache travels in .runs/jax_cache, so
-# a call on the card of the call before skips the compile.
+# bit-identically. A run compiles one program for every chunk size (until 2026-12-25 one per
+# size: --chunk 64 kept it to one), and the compilation cache travels in .runs/jax_cache, so a
+# call on the card of the call before skips the compile.
 source "$(dirname "$0")/prelude.sh"
 RUN=.runs/leg_headline  # HEADLINE_ARGS: more train options for a new run
 SAVED=experiments/results/leg_headline/run.tgz

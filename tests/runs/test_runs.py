@@ -100,16 +100,18 @@ def test_num_timesteps_rounds_up_to_whole_iterations():
 
 def test_chunk_sizer_by_wall_time_and_alignment():
     sizer = ChunkSizer(None, target_s=1.0)
+    assert sizer.largest == 1024  # a runner's capacity: the largest chunk sized by wall time
     assert sizer.next(100, 0, None) == 1  # the first chunk: one iteration
-    assert sizer.next(99, 1, 0.07) == 8  # 1 s / 0.07 s = 14 → the power of two below
-    assert sizer.next(5, 95, 0.07, compiled={1, 8}) == 1  # the rest on compiled sizes
+    assert sizer.next(99, 1, 0.07) == 14  # 1 s / 0.07 s
+    assert sizer.next(5, 95, 0.07) == 5  # the rest, on the same program
     assert ChunkSizer(None, 1.0, align=5).next(99, 3, None) == 1
     aligned = ChunkSizer(None, target_s=100.0, align=6)
     aligned.next(100, 0, None)
-    assert aligned.next(99, 1, 0.01, compiled={1}) == 4  # up to 6, a power of two
-    assert aligned.next(95, 5, 0.01, compiled={1, 4}) == 1  # reaches 6 exactly
-    assert aligned.next(94, 6, 0.01, compiled={1, 4}) == 4
+    assert aligned.next(99, 1, 0.01) == 5  # up to the checkpoint at 6
+    assert aligned.next(94, 6, 0.01) == 6
+    assert ChunkSizer(None, target_s=1e6).next(99, 1, 0.01) == 99  # at most 1024, the rest
     assert ChunkSizer(10).next(7, 3, 0.5) == 7  # fixed: the remainder
+    assert ChunkSizer(10).largest == 10
 
 
 def test_metrics_truncated_back_to_the_checkpoint(tmp_path):

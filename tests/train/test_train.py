@@ -1,5 +1,6 @@
 """The jitted iteration and sweeps: traces once, seeds differ, bit-for-bit reproducible, vmaps."""
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -11,7 +12,13 @@ from tdpo_jax import counter
 from tdpo_jax.config import for_env
 from tdpo_jax.iteration import init_train_state, steps_per_iteration
 from tdpo_jax.scoring import Scoring
-from tdpo_jax.train import fit, iterations_for_budget, make_chunk, make_train
+from tdpo_jax.train import (
+    fit,
+    iterations_for_budget,
+    make_chunk,
+    make_counted_chunk,
+    make_train,
+)
 
 
 class CountingEnv(SmoothOscillator):
@@ -60,6 +67,27 @@ def test_fit_compiles_one_chunk_and_counts_steps(tmp_path):
     assert counter.to_int(state.env_steps) == 6 * per_iteration
     assert counter.to_int(state.counted_steps) == 6 * 4 * 10
     assert len((tmp_path / "m.jsonl").read_text().splitlines()) == 6
+
+
+def test_a_counted_chunk_runs_make_chunks_iterations_on_one_program_for_every_size():
+    env = SmoothOscillator(horizon=10, fixed_init=False)
+    config, hparams = for_env(env, **SMALL)
+    hparams = jax.tree.map(jnp.asarray, hparams)
+    start = init_train_state(env, config, jax.random.PRNGKey(1), hparams)
+    scanned_state, scanned = jax.jit(make_chunk(env, config, 3))(start, hparams)
+    counted = jax.jit(make_counted_chunk(env, config, 5))
+    state, rows = counted(start, hparams, np.int32(3))
+    assert int(state.iteration) == 3
+    chex.assert_trees_all_equal(state, scanned_state)  # the same bits as the scan's
+    chex.assert_trees_all_equal(jax.tree.map(lambda x: x[:3], rows), scanned)
+    assert all(not np.any(x[3:]) for x in jax.tree.leaves(rows))  # the rows not run: zeros
+    state, _ = counted(state, hparams, np.int32(2))  # another size, the same executable
+    assert int(state.iteration) == 5 and counted._cache_size() == 1
+    lines = []
+    _, fitted = fit(env, config, hparams, jax.random.PRNGKey(1), 7, chunk_size=3,
+                    log=lines.append)  # fmt: skip
+    assert [row["iteration"] for row in fitted] == list(range(1, 8))  # chunks of 3, 3 and 1
+    assert sum("compiled" in line for line in lines) == 1
 
 
 def test_counter_is_64_bit():

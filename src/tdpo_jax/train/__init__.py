@@ -10,8 +10,10 @@ runs the same iteration in jitted chunks and reports, saves and checks only betw
 from tdpo_jax.train.loop import NonFiniteError, fit
 from tdpo_jax.train.program import (
     Chunk,
+    CountedChunk,
     iterations_for_budget,
     make_chunk,
+    make_counted_chunk,
     make_train,
     metrics_to_rows,
 )
@@ -21,11 +23,13 @@ __all__ = [
     "Chunk",
     "ChunkRunner",
     "ChunkSizer",
+    "CountedChunk",
     "NonFiniteError",
     "TrainingInterrupted",
     "fit",
     "iterations_for_budget",
     "make_chunk",
+    "make_counted_chunk",
     "make_train",
     "metrics_to_rows",
 ]

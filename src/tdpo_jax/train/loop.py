@@ -80,7 +80,7 @@ def fit(
     sizer = ChunkSizer(options.chunk_size, options.chunk_seconds, align=align)
     hparams = HParams(*(jnp.asarray(h, jnp.zeros(()).dtype) for h in hparams))
     state = init_train_state(env, config, key, hparams) if state is None else state
-    runner = ChunkRunner(env, config, should_stop, log, options.heartbeat_s)
+    runner = ChunkRunner(env, config, should_stop, log, options.heartbeat_s, sizer.largest)
     per_iteration = steps_per_iteration(config, env.action_size)
     jsonl = JsonlSink(metrics_path) if metrics_path is not None else None
     report = progress_fn or PrintProgress(log)
@@ -88,9 +88,7 @@ def fit(
     start, seconds_per_iteration = time.perf_counter(), None
     try:
         while len(rows) < total:
-            size = sizer.next(
-                total - len(rows), int(state.iteration), seconds_per_iteration, runner.compiled
-            )
+            size = sizer.next(total - len(rows), int(state.iteration), seconds_per_iteration)
             new_state, metrics, seconds = runner.run(size, state, hparams)
             chunk_rows = metrics_to_rows(metrics, int(state.iteration))
             elapsed = time.perf_counter() - start

@@ -23,6 +23,7 @@ from tdpo_jax.iteration import (
 from tdpo_jax.train.sinks import ProgressFn, grouped
 
 Chunk = Callable[[TrainState, HParams], tuple[TrainState, IterationMetrics]]
+CountedChunk = Callable[[TrainState, HParams, jax.Array], tuple[TrainState, IterationMetrics]]
 ReportingChunk = Callable[[TrainState, HParams, Any], tuple[TrainState, IterationMetrics]]
 
 
@@ -32,6 +33,31 @@ def make_chunk(env: Env, config: TDPOConfig, num_iterations: int) -> Chunk:
 
     def chunk(state: TrainState, hparams: HParams) -> tuple[TrainState, IterationMetrics]:
         return jax.lax.scan(lambda s, _: iteration(s, hparams), state, None, length=num_iterations)
+
+    return chunk
+
+
+def make_counted_chunk(env: Env, config: TDPOConfig, capacity: int) -> CountedChunk:
+    """`chunk(state, hparams, count) -> (state, metrics over [capacity])`: `count` ≤ `capacity`
+    iterations, the count an argument (a traced int32), so that one compiled program runs chunks
+    of every size up to `capacity`. The metrics of iteration i are row i; the rows from `count`
+    on are zeros. The iterations are `make_chunk`'s: the host loop (`fit`) runs this one, so a
+    run compiles its chunk once however it is cut (the leg's with the rollout kernel takes ~100 s
+    on a GPU)."""
+    iteration = make_iteration(env, config)
+
+    def chunk(
+        state: TrainState, hparams: HParams, count: jax.Array
+    ) -> tuple[TrainState, IterationMetrics]:
+        shapes = jax.eval_shape(iteration, state, hparams)[1]
+        rows = jax.tree.map(lambda leaf: jnp.zeros((capacity, *leaf.shape), leaf.dtype), shapes)
+
+        def one(i: jax.Array, carry: tuple[TrainState, IterationMetrics]):
+            state, rows = carry
+            state, metrics = iteration(state, hparams)
+            return state, jax.tree.map(lambda row, value: row.at[i].set(value), rows, metrics)
+
+        return jax.lax.fori_loop(0, count, one, (state, rows))
 
     return chunk
 

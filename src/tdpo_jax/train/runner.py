@@ -2,10 +2,12 @@
 poll for readiness, so a stop request (Ctrl-C, SIGTERM) is served within a fraction of a second
 even while a chunk of leg iterations runs for minutes, and a heartbeat line says the run is alive.
 
+One program for every chunk size: the chunk's iteration count is an argument of the compiled
+program (`make_counted_chunk`), so a run compiles once however it is cut (with the rollout kernel
+on a GPU a compile is ~100 s; a program per size cost a run two of them).
 Chunk sizes: a fixed size if the caller gives one; otherwise one iteration first (the first
-progress line comes one iteration after the compile), then the power of two whose run takes about
-`target_s` at the first chunk's rate, and what is left over runs on sizes already compiled: two
-compiles at most.
+progress line comes one iteration after the compile), then as many as run in about `target_s` at
+the first chunk's rate.
 On CPU a run's numbers do not depend on how it is cut into chunks (tests/runs/test_runs.py checks it
 bit for bit), so a resumed run that is cut differently still matches an uninterrupted one.
 """
@@ -15,17 +17,18 @@ from __future__ import annotations
 import collections
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from typing import Any
 
 import jax
+import numpy as np
 from brax.envs.base import Env
 
 from tdpo_jax.config import HParams, TDPOConfig
 from tdpo_jax.iteration import IterationMetrics, TrainState
 from tdpo_jax.rundir.signals import StopRequested
 from tdpo_jax.train.options import DEFAULTS
-from tdpo_jax.train.program import make_chunk
+from tdpo_jax.train.program import make_counted_chunk
 
 POLL_S = 0.05  # how often a wait looks at the stop flag and the device
 
@@ -35,9 +38,11 @@ class TrainingInterrupted(StopRequested):
 
 
 class ChunkRunner:
-    """Compiles and runs `make_chunk(env, config, size)` for the sizes asked, one compile each.
+    """Compiles `make_counted_chunk(env, config, capacity)` once and runs chunks of any size up
+    to `capacity` on it.
 
     Args:
+      capacity: the largest chunk (iterations) it runs.
       should_stop: polled while waiting; returns a reason (str) to stop, or None/False.
       log: progress messages (compile times, heartbeats).
       heartbeat_s: seconds between "still running" lines while one chunk runs.
@@ -50,49 +55,57 @@ class ChunkRunner:
         should_stop: Callable[[], Any] | None = None,
         log: Callable[[str], None] = print,
         heartbeat_s: float = DEFAULTS.heartbeat_s,
+        capacity: int = 1024,
     ) -> None:
-        self.env, self.config = env, config
+        self.env, self.config, self.capacity = env, config, capacity
         self.should_stop = should_stop or (lambda: None)
         self.log, self.heartbeat_s = log, heartbeat_s
-        self.compiled: dict[int, Any] = {}
+        self.compiled: Any = None
 
     def run(
         self, size: int, state: TrainState, hparams: HParams
     ) -> tuple[TrainState, IterationMetrics, float]:
-        """(state after `size` iterations, their metrics, seconds they ran, compile excluded)."""
-        fn = self._compiled(size, state, hparams)
+        """(state after `size` iterations, their metrics on the host, seconds they ran, compile
+        excluded)."""
+        if not 1 <= size <= self.capacity:
+            raise ValueError(f"a chunk of {size} iterations; this runner runs 1-{self.capacity}")
+        fn = self._compiled(state, hparams)
         reason = self.should_stop()
         if reason:  # asked between chunks: the chunk is not started (a fast one would never wait)
             raise TrainingInterrupted(str(reason))
         start = time.perf_counter()
-        new_state, metrics = fn(state, hparams)  # returns at once; the device works on
+        new_state, metrics = fn(state, hparams, np.int32(size))  # returns at once
         first = int(state.iteration) + 1
         self._wait(
             lambda: all(x.is_ready() for x in jax.tree.leaves((new_state, metrics))),
             f"iteration{'s' if size > 1 else ''} {first}"
             + (f"-{first + size - 1}" if size > 1 else ""),
         )
-        return new_state, metrics, time.perf_counter() - start
+        seconds = time.perf_counter() - start
+        return new_state, jax.tree.map(lambda rows: rows[:size], jax.device_get(metrics)), seconds
 
-    def _compiled(self, size: int, state: TrainState, hparams: HParams) -> Any:
-        if size in self.compiled:
-            return self.compiled[size]
+    def _compiled(self, state: TrainState, hparams: HParams) -> Any:
+        if self.compiled is not None:
+            return self.compiled
         # jax's context-manager settings (`jax.enable_x64(True)`, a matmul precision) are
         # thread-local: the compile thread below must trace under the caller's, not the defaults,
         # and an executable compiled under other settings is another one.
         x64 = bool(jax.config.jax_enable_x64)
         precision = jax.config.jax_default_matmul_precision
+        size = self.capacity
         key = (id(self.env), self.config, size, _signature((state, hparams)), x64, precision)
         if key in _EXECUTABLES:  # compiled by an earlier fit on the same env object
-            self.compiled[size] = _EXECUTABLES[key][1]
-            return self.compiled[size]
+            self.compiled = _EXECUTABLES[key][1]
+            return self.compiled
         start = time.perf_counter()
         result: dict[str, Any] = {}
 
         def compile_chunk() -> None:
             try:
                 with jax.enable_x64(x64), jax.default_matmul_precision(precision):
-                    lowered = jax.jit(make_chunk(self.env, self.config, size)).lower(state, hparams)
+                    chunk = jax.jit(make_counted_chunk(self.env, self.config, size))
+                    count = jax.ShapeDtypeStruct((), np.int32)
+                    lowered = chunk.lower(state, hparams, count)
                     result["fn"] = lowered.compile()
             except BaseException as error:  # handed to the main thread below
                 result["error"] = error
@@ -104,8 +117,9 @@ class ChunkRunner:
         self._wait(lambda: not thread.is_alive(), f"compiling a chunk of {size}")
         if "error" in result:
             raise result["error"]
-        self.log(f"compiled a chunk of {size} iteration(s) in {time.perf_counter() - start:.1f} s")
-        self.compiled[size] = result["fn"]
+        seconds = time.perf_counter() - start
+        self.log(f"compiled a chunk of 1-{size} iterations in {seconds:.1f} s")
+        self.compiled = result["fn"]
         _EXECUTABLES[key] = (self.env, result["fn"])  # the env held: its id stays unique
         while len(_EXECUTABLES) > _MAX_EXECUTABLES:
             _EXECUTABLES.popitem(last=False)
@@ -125,7 +139,7 @@ class ChunkRunner:
                 last_beat = now
 
 
-# Compiled chunks by (env id, config, size, argument shapes): a later `fit` on the same env
+# Compiled chunks by (env id, config, capacity, argument shapes): a later `fit` on the same env
 # object (a notebook, a resumed run in the same process) does not compile again. Each entry holds
 # its env, so the id is never reused while the entry lives.
 _EXECUTABLES: collections.OrderedDict = collections.OrderedDict()
@@ -159,13 +173,12 @@ class ChunkSizer:
         self.fixed, self.target_s, self.max_size, self.align = fixed, target_s, max_size, align
         self.target: int | None = None
 
-    def next(
-        self,
-        remaining: int,
-        iteration: int,
-        seconds_per_iteration: float | None,
-        compiled: Iterable[int] = (),
-    ) -> int:
+    @property
+    def largest(self) -> int:
+        """The largest chunk it asks for: a ChunkRunner's capacity."""
+        return self.fixed if self.fixed is not None else self.max_size
+
+    def next(self, remaining: int, iteration: int, seconds_per_iteration: float | None) -> int:
         """Iterations of the next chunk, `remaining` ≥ 1 still to run from `iteration`."""
         limit = remaining
         if self.align:
@@ -174,11 +187,6 @@ class ChunkSizer:
             return min(self.fixed, limit)
         if seconds_per_iteration is None:
             return 1
-        if self.target is None:  # chosen once, from the first chunk's rate: one more compile
-            fit = min(self.max_size, self.align or self.max_size)
-            fit = min(fit, max(1.0, self.target_s / seconds_per_iteration))
-            self.target = 1 << (int(fit).bit_length() - 1)  # the power of two at or below
-        if self.target <= limit:
-            return self.target
-        # What is left before the end (or a checkpoint) runs on sizes compiled already.
-        return max([size for size in compiled if size <= limit], default=1)
+        if self.target is None:  # chosen once, from the first chunk's rate
+            self.target = int(min(self.max_size, max(1.0, self.target_s / seconds_per_iteration)))
+        return min(self.target, limit)
