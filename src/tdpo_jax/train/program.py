@@ -44,7 +44,9 @@ def make_counted_chunk(env: Env, config: TDPOConfig, capacity: int) -> CountedCh
     on are zeros. The iterations are `make_chunk`'s: the host loop (`fit`) runs this one, so a
     run compiles its chunk once however it is cut (the leg's with the rollout kernel takes ~100 s
     on a GPU)."""
-    iteration = make_iteration(env, config)
+    # jitted so that the metrics' shapes (eval_shape) and the loop's body share one trace
+    # (the leg's iteration takes seconds to trace); XLA inlines the nested call
+    iteration = jax.jit(make_iteration(env, config))
 
     def chunk(
         state: TrainState, hparams: HParams, count: jax.Array
