@@ -247,7 +247,7 @@ def compile_cache_dir(
         base = environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
         return os.path.join(base, "tdpo_jax", "jax")
     if not setting.strip():
-        raise ValueError("invalid --compile-cache '' (valid: auto, off or a folder)")
+        raise ValueError(f"invalid --compile-cache {setting!r} (valid: auto, off or a folder)")
     if os.path.exists(setting) and not os.path.isdir(setting):
         raise ValueError(
             f"invalid --compile-cache {setting!r}: a file, not a folder (valid: auto, off or a "
