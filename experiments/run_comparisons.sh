@@ -35,8 +35,9 @@ stage() {
     e1_v[2-8]_long|e1_base_long) local v=${1#e1_}; v=${v%_long}; [ "$v" = base ] && v=nlr || v=nlr_$v
       run "$1" --env "pendulum_$v" --methods tdpo --seeds "${E1_SEEDS:-8}" --env-steps 20000000 --num-evals 10 ;;
     # E1's baselines at the long budget (Brax PPO: seeds one after another; E1_SEEDS of them)
-    e1_v[1-8]_long_ppo) local v=${1#e1_}; v=${v%_long_ppo}
-      run "e1_${v}_long" --env "pendulum_nlr_$v" --methods ppo --seeds "${E1_SEEDS:-8}" \
+    e1_v[1-8]_long_ppo|e1_base_long_ppo) local v=${1#e1_}; v=${v%_long_ppo}
+      local env=pendulum_nlr_$v; [ "$v" = base ] && env=pendulum_nlr
+      run "e1_${v}_long" --env "$env" --methods ppo --seeds "${E1_SEEDS:-8}" \
         --env-steps 20000000 --num-evals 10 ;;
     # E1's v8 question (offset held, no swing at 2e7): is it the budget? TDPO at 5x that
     e1_v8_1e8) run e1_v8_1e8 --env pendulum_nlr_v8 --methods tdpo --seeds 8 --env-steps 100000000 \
