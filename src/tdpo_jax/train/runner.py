@@ -92,8 +92,8 @@ class ChunkRunner:
         # and an executable compiled under other settings is another one.
         x64 = bool(jax.config.jax_enable_x64)
         precision = jax.config.jax_default_matmul_precision
-        size = self.capacity
-        key = (id(self.env), self.config, size, _signature((state, hparams)), x64, precision)
+        capacity = self.capacity
+        key = (id(self.env), self.config, capacity, _signature((state, hparams)), x64, precision)
         if key in _EXECUTABLES:  # compiled by an earlier fit on the same env object
             self.compiled = _EXECUTABLES[key][1]
             return self.compiled
@@ -103,7 +103,7 @@ class ChunkRunner:
         def compile_chunk() -> None:
             try:
                 with jax.enable_x64(x64), jax.default_matmul_precision(precision):
-                    chunk = jax.jit(make_counted_chunk(self.env, self.config, size))
+                    chunk = jax.jit(make_counted_chunk(self.env, self.config, capacity))
                     count = jax.ShapeDtypeStruct((), np.int32)
                     lowered = chunk.lower(state, hparams, count)
                     result["fn"] = lowered.compile()
@@ -114,11 +114,11 @@ class ChunkRunner:
         # wait for it, and exiting the process does not either.
         thread = threading.Thread(target=compile_chunk, daemon=True)
         thread.start()
-        self._wait(lambda: not thread.is_alive(), f"compiling a chunk of {size}")
+        self._wait(lambda: not thread.is_alive(), f"compiling a chunk of 1-{capacity} iterations")
         if "error" in result:
             raise result["error"]
         seconds = time.perf_counter() - start
-        self.log(f"compiled a chunk of 1-{size} iterations in {seconds:.1f} s")
+        self.log(f"compiled a chunk of 1-{capacity} iterations in {seconds:.1f} s")
         self.compiled = result["fn"]
         _EXECUTABLES[key] = (self.env, result["fn"])  # the env held: its id stays unique
         while len(_EXECUTABLES) > _MAX_EXECUTABLES:
