@@ -22,3 +22,16 @@ python3 -c "import jax, mujoco; print('jax', jax.__version__, 'mujoco', mujoco._
 quiet() { grep --line-buffered -v -i 'warp'; }  # mujoco.mjx's "Failed to import warp" lines
 # each line prefixed with the seconds since the call's script started
 stamp() { while IFS= read -r line; do printf '[%4d s] %s\n' "$SECONDS" "$line"; done; }
+# The compilation cache that travels with the run directories between calls, in .runs/jax_cache
+# (run_headline.sh, run_seed_spread.sh): use_carried_cache points the train runs at it;
+# return_carried_cache says its size and packs it into $OUT while it is small enough to be carried
+# back with the tree (64 MiB a call).
+use_carried_cache() {
+  export JAX_COMPILATION_CACHE_DIR=$PWD/.runs/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
+}
+return_carried_cache() {
+  local mib
+  mib=$(du -sm .runs/jax_cache 2>/dev/null | cut -f1)
+  echo "compilation cache: ${mib:-0} MiB"
+  if [ "${mib:-99}" -le 12 ]; then tar czf "$OUT/jax_cache.tgz" .runs/jax_cache; fi
+}

@@ -17,7 +17,7 @@ source "$(dirname "$0")/prelude.sh"
 RUN=.runs/leg_headline  # HEADLINE_ARGS: more train options for a new run
 SAVED=experiments/results/leg_headline/run.tgz
 SECONDS_FOR_TRAINING=${HEADLINE_SECONDS:-500}
-export JAX_COMPILATION_CACHE_DIR=$PWD/.runs/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
+use_carried_cache
 if [ ! -f "$RUN/config.json" ] && [ -f "$SAVED" ]; then
   tar xzf "$SAVED" && echo "continuing the committed run ($SAVED)"
 fi
@@ -32,8 +32,5 @@ echo "${CMD[@]}" | tee "$OUT/headline_command.txt"
 timeout -s TERM "$SECONDS_FOR_TRAINING" "${CMD[@]}" 2>&1 | quiet | tail -n 200 > "$OUT/headline.log"
 echo "exit ${PIPESTATUS[0]} (seed 0)" | tee -a "$OUT/headline.log"
 tar czf "$OUT/leg_headline.tgz" "$RUN"
-# the cache goes back only while small enough to carry with the tree (64 MiB a call)
-cache_mib=$(du -sm .runs/jax_cache 2>/dev/null | cut -f1)
-echo "compilation cache: ${cache_mib:-0} MiB" | tee -a "$OUT/headline.log"
-[ "${cache_mib:-99}" -le 12 ] && tar czf "$OUT/jax_cache.tgz" .runs/jax_cache
+return_carried_cache | tee -a "$OUT/headline.log"
 ls -la "$OUT"

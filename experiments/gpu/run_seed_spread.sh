@@ -19,7 +19,7 @@ source "$(dirname "$0")/prelude.sh"
 SAVED=experiments/results/leg_seed_spread/runs.tgz
 ITERATIONS=${SPREAD_ITERATIONS:-1280}
 DEADLINE=$((SECONDS + ${SPREAD_SECONDS:-540}))
-export JAX_COMPILATION_CACHE_DIR=$PWD/.runs/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
+use_carried_cache
 if ! ls -d .runs/leg_seed* > /dev/null 2>&1 && [ -f "$SAVED" ]; then
   tar xzf "$SAVED" && echo "continuing the committed runs ($SAVED)"
 fi
@@ -41,6 +41,5 @@ for seed in ${SPREAD_SEEDS:-1 2 3}; do
   echo "exit ${PIPESTATUS[0]} (seed $seed)" | tee -a "$OUT/spread.log"
 done
 tar czf "$OUT/leg_seed_spread.tgz" .runs/leg_seed*
-cache_mib=$(du -sm .runs/jax_cache 2>/dev/null | cut -f1)
-[ "${cache_mib:-99}" -le 12 ] && tar czf "$OUT/jax_cache.tgz" .runs/jax_cache
+return_carried_cache | tee -a "$OUT/spread.log"
 ls -la "$OUT"
