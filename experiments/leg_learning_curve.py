@@ -77,10 +77,11 @@ def main() -> None:
     full.set_xscale("log")
     full.set_title("whole reference run (log scale); thin lines: raw")
     zoom.set_xlim(0, max(2.2, last / 1e9 * 1.1))
-    zoom.set_title(f"first {last / 1e9:.2f} G")
-    zoom.legend(loc="lower right")
+    zoom.set_title(f"first {last / 1e9:.2f} G (linear scale)")
+    # below the panels: inside either one it covers a curve (long runs fill the right panel)
+    fig.legend(*zoom.get_legend_handles_labels(), loc="lower center", ncol=3, fontsize=8)
     fig.suptitle(args.title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
     fig.savefig(args.out, dpi=120)
     for (steps, payoff), label in zip(runs, labels, strict=True):
         print(f"{label}: {len(steps)} iterations, {steps[-1]:.3g} counted steps: payoff "

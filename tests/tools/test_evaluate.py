@@ -121,3 +121,46 @@ def test_a_simulation_that_diverges_is_an_error_not_a_score(tmp_path, monkeypatc
     assert stop.value.code == 3 and len(lines) == 1
     assert lines[0].startswith("error: the score is not finite") and "diverged" in lines[0]
     assert not out.exists()  # no NaN in a JSON file
+
+
+def test_a_runs_checkpoint_is_evaluated_as_its_policy(tmp_path, capsys):
+    from tdpo_jax.config import for_env
+    from tdpo_jax.policy import load_policy
+    from tdpo_jax.rundir.checkpoint import checkpoint_policy
+    from tdpo_jax.train.options import RunOptions
+    from tdpo_jax.train.run import run_training
+
+    env = envs.make("pendulum")
+    config, hparams = for_env(env, horizon=20, num_pairs=4, line_search_states=2)
+    run = tmp_path / "run"
+    run_training(env, config, hparams, seed=0, env_name="pendulum", num_iterations=2,
+                 run_dir=run, options=RunOptions(log=(), checkpoint_every=1, chunk_size=1))  # fmt: skip
+    final = load_policy(run / "policy.npz")
+    assert jax.tree.all(
+        jax.tree.map(np.array_equal, checkpoint_policy(run / "checkpoint" / "2"), final)
+    )
+    first = checkpoint_policy(run / "checkpoint" / "1", dtype=jax.numpy.bfloat16)
+    assert jax.tree.structure(first) == jax.tree.structure(final)
+    assert all(leaf.dtype == jax.numpy.bfloat16 for leaf in jax.tree.leaves(first))
+
+    capsys.readouterr()
+    scores = {}
+    for name, policy in (("npz", run / "policy.npz"), ("checkpoint", run / "checkpoint" / "2")):
+        main(["--env", "pendulum", "--policy", str(policy), "--episodes", "3"])
+        scores[name] = json.loads(capsys.readouterr().out)
+        del scores[name]["policy"]
+    assert scores["checkpoint"] == scores["npz"]
+
+    for policy, more, message in [
+        (
+            run / "checkpoint",
+            [],
+            "is no checkpoint of a run (expected <run>/checkpoint/<iteration>",
+        ),
+        (run, [], f"the run's checkpoints: 1, 2 (e.g. {run / 'checkpoint' / '2'})"),
+        (run / "checkpoint" / "2", ["--policy-kind", "transformed"], "its policy kind is 'mlp'"),
+    ]:
+        with pytest.raises(SystemExit) as stop:
+            main(["--env", "pendulum", "--policy", str(policy), "--episodes", "2", *more])
+        err = capsys.readouterr().err
+        assert stop.value.code == 2 and err.startswith("error: ") and message in err, err

@@ -18,7 +18,8 @@ class EvaluateArgs:
     env: str
     """Registered environment name (any: leg, pendulum, …)."""
     policy: Path
-    """Policy .npz with PyTorch-layout keys (fc1.weight, …), as `tdpo_jax.policy.save_policy`."""
+    """Policy .npz with PyTorch-layout keys (fc1.weight, …), as `tdpo_jax.policy.save_policy`,
+    or a training run's checkpoint directory, <run>/checkpoint/<iteration> (its policy then)."""
     episodes: int = 64
     """Number of initial states (reset keys split from PRNGKey(seed))."""
     seed: int = 0
@@ -85,7 +86,7 @@ def _run(args: EvaluateArgs) -> dict[str, Any]:
     if args.episodes < 1:
         raise ValueError(f"--episodes must be ≥ 1, got {args.episodes}")
     check_seed(args.seed)
-    if not args.policy.is_file():
+    if not args.policy.exists():
         raise FileNotFoundError(f"policy file {str(args.policy)!r} does not exist")
     env = envs.make(args.env, **parse_env_options(args.env_option))
     params, env = load_for_env(args.policy, env, args.policy_kind)

@@ -19,7 +19,8 @@ class RenderArgs:
     env: str
     """Registered environment name: a leg (leg, leg_100hz, ...) or a pendulum env."""
     policy: Path
-    """Policy .npz (ours, or a reference agent from experiments/reference_agents/)."""
+    """Policy .npz (ours, or a reference agent from experiments/reference_agents/), or a
+    training run's checkpoint directory, <run>/checkpoint/<iteration>."""
     out: Path | None = None
     """Video file, .mp4 (H.264) or .gif."""
     strip: Path | None = None
@@ -86,7 +87,7 @@ def _run(args: RenderArgs) -> dict[str, Any]:
 
     if args.out is None and args.strip is None:
         raise ValueError("nothing to write: pass --out VIDEO and/or --strip IMAGE")
-    if not args.policy.is_file():
+    if not args.policy.exists():
         raise FileNotFoundError(f"policy file {str(args.policy)!r} does not exist")
     leg = is_leg(envs.env_class(args.env))
     if args.drop_height is not None and (not leg or args.random_start):

@@ -153,14 +153,22 @@ def load_for_env(
 ) -> tuple[Params, Env]:
     """A saved policy's MLP and the env it acts in: ours as it is ('mlp'), or a baseline's with
     its action squash/scale and observation normalisation wrapped around the env
-    ('transformed', `tdpo_jax.baselines.saved_policy`); 'auto' picks by the file's keys. `dtype`:
-    the parameters' (None: as saved).
+    ('transformed', `tdpo_jax.baselines.saved_policy`); 'auto' picks by the file's keys. `path`
+    is a policy .npz or one of a training run's checkpoints (`<run>/checkpoint/<iteration>`,
+    always 'mlp'). `dtype`: the parameters' (None: as saved).
 
     Raises:
-      ValueError: a baseline's file read as 'mlp', or an unknown kind.
+      ValueError: a baseline's file read as 'mlp', a checkpoint read as 'transformed', or an
+        unknown kind. FileNotFoundError: a directory that is no checkpoint.
     """
     from tdpo_jax.baselines import saved_policy
 
+    if Path(path).is_dir():
+        from tdpo_jax.rundir.checkpoint import checkpoint_policy
+
+        if kind not in ("auto", "mlp"):
+            raise ValueError(f"{path} is a TDPO run's checkpoint: its policy kind is 'mlp'")
+        return checkpoint_policy(path, dtype), env
     transformed = saved_policy.has_transform(path)
     if kind == "auto":
         kind = "transformed" if transformed else "mlp"

@@ -5,6 +5,7 @@ directory holds the whole `TrainState` and a JSON record (the run's config, the 
 steps and the metrics.jsonl offset reached), is written synchronously between chunks,
 appears atomically (orbax writes a temporary directory and renames it when complete, so a kill
 during a write leaves the previous checkpoints intact) and only the last `keep` are kept.
+`checkpoint_policy` reads the policy of one checkpoint (evaluate and render take one).
 
 orbax is imported inside the functions: it pulls in tensorstore, which a run that saves no
 checkpoint (`--no-checkpoint`) never needs.
@@ -24,8 +25,10 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import numpy as np
 
 from tdpo_jax.iteration import TrainState
+from tdpo_jax.policy import Params, params_from_arrays
 
 
 def save_train_state(path: str | Path, state: TrainState) -> Path:
@@ -52,6 +55,55 @@ def load_train_state(path: str | Path, like: TrainState) -> TrainState:
     with ocp.StandardCheckpointer() as checkpointer:
         restored = checkpointer.restore(path, _abstract(like))
     return jax.tree.unflatten(jax.tree.structure(like), jax.tree.leaves(restored))
+
+
+def checkpoint_policy(step_dir: str | Path, dtype: Any = None) -> Params:
+    """The policy saved in one of a run's checkpoints, `<run>/checkpoint/<iteration>`: to
+    evaluate or render an iteration before the last (the run's policy.npz is its final one).
+    Read without the run's settings: the checkpoint's parameters are the policy's own layer
+    dict. `dtype`: the parameters' (None: as saved).
+
+    Raises:
+      FileNotFoundError: no checkpoint step there. ValueError: it cannot be read, or holds no
+        policy MLP.
+    """
+    import orbax.checkpoint as ocp
+
+    step_dir = Path(step_dir).absolute()
+    state_dir = step_dir / "state"
+    if not state_dir.is_dir():
+        raise FileNotFoundError(
+            f"{step_dir} is no checkpoint of a run (expected <run>/checkpoint/<iteration>, a "
+            f"directory holding 'state'){_checkpoints_near(step_dir)}"
+        )
+    _quiet_orbax()
+    try:
+        with ocp.StandardCheckpointer() as checkpointer:
+            restored = checkpointer.restore(state_dir)
+    except Exception as error:  # orbax/tensorstore raise many types for a damaged file
+        _silence_closed_loop_callbacks()
+        raise ValueError(f"checkpoint {step_dir} cannot be read: {_first_line(error)}") from error
+    layers = restored.get("params") if isinstance(restored, dict) else None
+    if not isinstance(layers, dict):
+        raise ValueError(f"checkpoint {step_dir} holds no policy parameters ('params')")
+    flat = {
+        f"{layer}.{kind}": np.asarray(value)
+        for layer, arrays in layers.items()
+        for kind, value in (arrays.items() if isinstance(arrays, dict) else [("?", arrays)])
+    }
+    return params_from_arrays(flat, dtype, source=f"checkpoint {step_dir}")
+
+
+def _checkpoints_near(path: Path) -> str:
+    """'; the checkpoints there: 1, 2 (e.g. <dir>/2)' for the run or checkpoint directory given
+    (or the one beside it) instead of a step, else ''."""
+    for directory in (path, path / "checkpoint", path.parent):
+        steps = sorted(int(p.name) for p in directory.glob("*") if p.name.isdigit())
+        steps = [step for step in steps if (directory / str(step) / "state").is_dir()]
+        if steps:
+            listed = ", ".join(map(str, steps))
+            return f"; the run's checkpoints: {listed} (e.g. {directory / str(steps[-1])})"
+    return ""
 
 
 def _abstract(like: TrainState) -> Any:
