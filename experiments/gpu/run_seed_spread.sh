@@ -12,10 +12,10 @@
 #   tar xzf <files_at>/leg_seed_spread.tgz && cp <files_at>/leg_seed_spread.tgz \
 #     experiments/results/leg_seed_spread/runs.tgz
 # The chunk of 64 is the headline run's (run_headline.sh), and the seed is an input of the
-# program, not part of it, so the seeds share one compile through the cache in .runs/jax_cache;
-# the headline run's own program did not serve them (2026-12-25, H200: seed 1 compiled in 101 s;
-# that run says --rollout kernel --rollout-block 1, these runs the default auto, which picks the
-# same kernel; why the keys differ is not looked into).
+# program, not part of it, so the seeds share one compile through the cache in .runs/jax_cache.
+# (On 2026-12-25 seed 1 compiled anew, 101 s on an H200: the headline run's cached program was
+# compiled by resumed calls, whose state orbax gave committed to the device, another program
+# than a new run's; restored states are placed as fresh ones since, tests/cli/test_cli.py.)
 # SPREAD_SEEDS (default "1 2 3") and SPREAD_ARGS (more train options for new runs) for other
 # spreads; a CPU check: SPREAD_ITERATIONS=2 SPREAD_ARGS="--num-pairs 4 --horizon 200".
 source "$(dirname "$0")/prelude.sh"

@@ -97,13 +97,21 @@ def test_a_rerun_reads_its_chunk_from_the_compile_cache(tmp_path):
     second = run_module("tdpo_jax.train", *tiny, "--run-dir", str(tmp_path / "b"), env=logged)
     assert second.returncode == 0, second.stderr
     assert "Persistent compilation cache hit for 'jit_chunk'" in second.stderr
+    # A resumed run's state comes from orbax; placed as a fresh one's, it reads the same program
+    # (it compiled anew, ~100 s of a GPU with the rollout kernel, until 2026-12-25).
+    resume = ["--resume", str(tmp_path / "a"), "--iterations", "4", "--chunk", "2", "--log", "none"]
+    resumed = run_module("tdpo_jax.train", *resume, "--compile-cache", str(cache), env=logged)
+    assert resumed.returncode == 0, resumed.stderr
+    assert "Persistent compilation cache hit for 'jit_chunk'" in resumed.stderr
+    chunks = [path.name for path in cache.iterdir() if path.name.startswith("jit_chunk")]
+    assert len(chunks) == 1, chunks
     rows = [
         [json.loads(line) for line in (tmp_path / run / "metrics.jsonl").read_text().splitlines()]
         for run in "ab"
     ]
     for row in (*rows[0], *rows[1]):  # the clocks differ; every number of the run is the same
         del row["wall_time_s"], row["elapsed_s"]
-    assert rows[0] == rows[1]
+    assert rows[0][:2] == rows[1] and len(rows[0]) == 4  # run a went on to 4 iterations
 
 
 def test_unknown_env_is_a_clear_error():

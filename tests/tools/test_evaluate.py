@@ -133,8 +133,9 @@ def test_a_runs_checkpoint_is_evaluated_as_its_policy(tmp_path, capsys):
     env = envs.make("pendulum")
     config, hparams = for_env(env, horizon=20, num_pairs=4, line_search_states=2)
     run = tmp_path / "run"
+    options = RunOptions(log=(), checkpoint_every=1, chunk_size=1)
     run_training(env, config, hparams, seed=0, env_name="pendulum", num_iterations=2,
-                 run_dir=run, options=RunOptions(log=(), checkpoint_every=1, chunk_size=1))  # fmt: skip
+                 run_dir=run, options=options)  # fmt: skip
     final = load_policy(run / "policy.npz")
     assert jax.tree.all(
         jax.tree.map(np.array_equal, checkpoint_policy(run / "checkpoint" / "2"), final)

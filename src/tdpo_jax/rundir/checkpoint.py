@@ -54,7 +54,7 @@ def load_train_state(path: str | Path, like: TrainState) -> TrainState:
         raise FileNotFoundError(f"no checkpoint at {path}")
     with ocp.StandardCheckpointer() as checkpointer:
         restored = checkpointer.restore(path, _abstract(like))
-    return jax.tree.unflatten(jax.tree.structure(like), jax.tree.leaves(restored))
+    return _as_fresh(like, restored)
 
 
 def checkpoint_policy(step_dir: str | Path, dtype: Any = None) -> Params:
@@ -104,6 +104,16 @@ def _checkpoints_near(path: Path) -> str:
             listed = ", ".join(map(str, steps))
             return f"; the run's checkpoints: {listed} (e.g. {directory / str(steps[-1])})"
     return ""
+
+
+def _as_fresh(like: TrainState, restored: Any) -> TrainState:
+    """The restored leaves in `like`'s structure, placed as a fresh run's state is: orbax gives
+    arrays committed to a device, and a committed input is another jit signature (and another
+    persistent-cache key) than the uncommitted state a new run starts from, so a resumed run
+    compiled its chunk anew instead of reading the one its first call had cached (~100 s of a
+    GPU with the rollout kernel)."""
+    leaves = [jax.numpy.asarray(np.asarray(leaf)) for leaf in jax.tree.leaves(restored)]
+    return jax.tree.unflatten(jax.tree.structure(like), leaves)
 
 
 def _abstract(like: TrainState) -> Any:
@@ -242,7 +252,7 @@ class RunCheckpoints:
             raise ValueError(
                 f"checkpoint {self.directory / str(step)} cannot be read: {_first_line(error)}"
             ) from error
-        state = jax.tree.unflatten(jax.tree.structure(like), jax.tree.leaves(restored.state))
+        state = _as_fresh(like, restored.state)
         return state, dict(restored.record)
 
     def close(self) -> None:
