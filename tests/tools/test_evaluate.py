@@ -151,6 +151,16 @@ def test_a_runs_checkpoint_is_evaluated_as_its_policy(tmp_path, capsys):
         scores[name] = json.loads(capsys.readouterr().out)
         del scores[name]["policy"]
     assert scores["checkpoint"] == scores["npz"]
+    from tdpo_jax.cli import render as render_cli
+
+    drawn = {}
+    for name, policy in (("npz", run / "policy.npz"), ("checkpoint", run / "checkpoint" / "2")):
+        strip = tmp_path / f"{name}.png"
+        render_cli.main(["--env", "pendulum", "--policy", str(policy), "--duration", "1",
+                         "--strip", str(strip)])  # fmt: skip
+        drawn[name] = json.loads(capsys.readouterr().out)
+        del drawn[name]["policy"], drawn[name]["strip"]
+    assert drawn["checkpoint"] == drawn["npz"]
 
     for policy, more, message in [
         (
