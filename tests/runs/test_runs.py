@@ -192,18 +192,16 @@ def test_resume_leftovers_are_cleared_and_said(tmp_path, capsys, monkeypatch):
     import os
     import threading
 
+    from support.settings import checkpointed_pendulum_run
+
     from tdpo_jax import envs
     from tdpo_jax.rundir.checkpoint import RunCheckpoints
     from tdpo_jax.train.options import RunOptions
     from tdpo_jax.train.run import resume_training, run_training
     from tdpo_jax.train.sinks import registry
 
-    env = envs.make("pendulum")
-    config, hparams = for_env(env, horizon=20, num_pairs=4, line_search_states=2)
     run = tmp_path / "run"
-    options = RunOptions(log=(), checkpoint_every=1, chunk_size=1)
-    run_training(env, config, hparams, seed=0, env_name="pendulum", num_iterations=3,
-                 run_dir=run, options=options)  # fmt: skip
+    checkpointed_pendulum_run(run, 3)
     for path in (run / "checkpoint" / "3").rglob("*"):
         if path.is_file() and path.parent.name == "d":
             path.write_bytes(b"")  # checkpoint 3 damaged
@@ -238,6 +236,8 @@ def test_resume_leftovers_are_cleared_and_said(tmp_path, capsys, monkeypatch):
     interrupt = registry.Registration("interrupt", "test", open_interrupt, None)
     monkeypatch.setitem(registry._REGISTRY, "interrupt", interrupt)
     assert threading.current_thread() is threading.main_thread()
+    env = envs.make("pendulum")
+    config, hparams = for_env(env, horizon=20, num_pairs=4, line_search_states=2)
     no_checkpoints = RunOptions(log=("interrupt",), checkpoint=False, chunk_size=1)
     with pytest.raises(KeyboardInterrupt):
         run_training(env, config, hparams, seed=0, env_name="pendulum", num_iterations=200,

@@ -124,18 +124,13 @@ def test_a_simulation_that_diverges_is_an_error_not_a_score(tmp_path, monkeypatc
 
 
 def test_a_runs_checkpoint_is_evaluated_as_its_policy(tmp_path, capsys):
-    from tdpo_jax.config import for_env
+    from support.settings import checkpointed_pendulum_run
+
     from tdpo_jax.policy import load_policy
     from tdpo_jax.rundir.checkpoint import checkpoint_policy
-    from tdpo_jax.train.options import RunOptions
-    from tdpo_jax.train.run import run_training
 
-    env = envs.make("pendulum")
-    config, hparams = for_env(env, horizon=20, num_pairs=4, line_search_states=2)
     run = tmp_path / "run"
-    options = RunOptions(log=(), checkpoint_every=1, chunk_size=1)
-    run_training(env, config, hparams, seed=0, env_name="pendulum", num_iterations=2,
-                 run_dir=run, options=options)  # fmt: skip
+    checkpointed_pendulum_run(run, 2)
     final = load_policy(run / "policy.npz")
     assert jax.tree.all(
         jax.tree.map(np.array_equal, checkpoint_policy(run / "checkpoint" / "2"), final)
