@@ -31,6 +31,7 @@ rows = {"headline run, iteration %d" % iteration: dest / "evaluate_headline.json
 for name, path in rows.items():
     r = json.loads(path.read_text())
     print(f"{name:32s} payoff {r['normalized_discounted_payoff']:8.3f} ± "
-          f"{r['normalized_discounted_payoff_std']:.3f} (min {r['normalized_discounted_payoff_min']:.2f}, "
+          f"{r['normalized_discounted_payoff_std']:.3f} (median "
+          f"{r['normalized_discounted_payoff_median']:.2f}, min {r['normalized_discounted_payoff_min']:.2f}, "
           f"max {r['normalized_discounted_payoff_max']:.2f}) over {r['episodes']} states")
 EOF

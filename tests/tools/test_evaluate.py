@@ -48,6 +48,10 @@ def test_payoff_and_spread_match_a_hand_rollout(x64):
     assert stats["normalized_discounted_payoff_std"] == pytest.approx(payoffs.std(), rel=1e-8)
     assert stats["normalized_discounted_payoff_min"] == pytest.approx(payoffs.min(), rel=1e-10)
     assert stats["normalized_discounted_payoff_max"] == pytest.approx(payoffs.max(), rel=1e-10)
+    assert stats["normalized_discounted_payoff_median"] == pytest.approx(
+        np.median(payoffs), rel=1e-10
+    )
+    assert stats["undiscounted_return_median"] == pytest.approx(np.median(returns), rel=1e-10)
     assert stats["undiscounted_return"] == pytest.approx(returns.mean(), rel=1e-10)
     assert stats["episodes"] == 3
 

@@ -45,7 +45,8 @@ def evaluate_policy(
       ValueError: `episodes` < 1, or a parameter is NaN or inf.
     Returns:
       `normalized_discounted_payoff` (mean over episodes of (1−γ)/(1−γ^T)·Σγ^t r_t) and
-      `undiscounted_return` (mean Σ r_t), each with `_std`, `_min`, `_max` over episodes, plus
+      `undiscounted_return` (mean Σ r_t), each with `_std`, `_min`, `_max`, `_median` over
+      episodes, plus
       `episodes`, `horizon`, `discount`.
     """
     if episodes < 1:
@@ -64,6 +65,7 @@ def evaluate_policy(
         stats[f"{name}_std"] = float(values.std())
         stats[f"{name}_min"] = float(values.min())
         stats[f"{name}_max"] = float(values.max())
+        stats[f"{name}_median"] = float(np.median(values))  # a few failed states move the mean
     stats.update(episodes=episodes, horizon=horizon, discount=float(discount))
     return stats
 
