@@ -10,6 +10,9 @@ smoothed, with the raw value in brackets where it was given): −72.3 at 0.04 G 
         --out experiments/results/leg_fused_h200/learning_curve_vs_reference.png
 
 Several run directories draw several runs (`--labels` names them; default: the folder names).
+`--json` writes each run's payoff at the reference's marks (the mean of the 50 iterations about
+each mark, as the README quotes them) beside the reference's values, and its end (last
+iteration, last 50 and 500, best).
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ def main() -> None:
     parser.add_argument("--labels", nargs="+", help="one label per run directory")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--title", default="TDPO on the 4 kHz leg, from scratch")
+    parser.add_argument("--json", type=Path, help="write the payoffs at the reference's marks here")
     args = parser.parse_args()
     labels = args.labels or [d.name for d in args.run_dirs]
     if len(labels) != len(args.run_dirs):
@@ -88,6 +92,45 @@ def main() -> None:
               f"{payoff[0]:.2f} → {payoff[-1]:.2f} (best {payoff.max():.2f}, EMA "
               f"{smooth(payoff)[-1]:.2f})")  # fmt: skip
     print(f"figure {args.out}")
+    if args.json:
+        table = {
+            label: at_marks(steps, payoff)
+            for (steps, payoff), label in zip(runs, labels, strict=True)
+        }
+        args.json.write_text(json.dumps(table, indent=1) + "\n")
+        for label, run in table.items():
+            marks = ", ".join(
+                f"{m['counted_steps'] / 1e9:g} G {m['mean_of_50']:.1f} (ref {m['reference']})"
+                for m in run["marks"]
+            )
+            print(f"{label}: {marks}")
+        print(f"marks {args.json}")
+
+
+def at_marks(steps: np.ndarray, payoff: np.ndarray, around: int = 50) -> dict:
+    """The run's payoff at each reference mark it reached (the mean of the `around` iterations
+    centred on the first iteration at or past the mark) and at its end."""
+    marks = []
+    for mark, smoothed, raw in REFERENCE:
+        i = int(np.searchsorted(steps, mark))
+        if i == len(steps) and mark - steps[-1] <= 1e-3 * mark:
+            i -= 1  # "40 G": the reference's run, like ours, ended at 39,997,440,000
+        if i >= len(steps):
+            continue
+        window = payoff[max(0, i - around // 2) : i + around // 2]
+        marks.append({"counted_steps": mark, "iteration_index": i,
+                      "mean_of_50": float(window.mean()), "reference": smoothed,
+                      "reference_raw": raw})  # fmt: skip
+    return {
+        "iterations": len(steps),
+        "counted_steps": float(steps[-1]),
+        "marks": marks,
+        "last": float(payoff[-1]),
+        "last_50_mean": float(payoff[-50:].mean()),
+        "last_500_mean": float(payoff[-500:].mean()),
+        "best": float(payoff.max()),
+        "best_index": int(payoff.argmax()),
+    }
 
 
 if __name__ == "__main__":
