@@ -47,6 +47,12 @@ stage() {
     e5_[0-9]) run "$1" --env "pendulum_delay_${1#e5_}" $all --env-steps 200000 ;;
     e4_5x) run e4_5x --env pendulum_5x $all --env-steps 1000000 ;;
     e4_25x) run e4_25x --env pendulum_25x $all --env-steps 5000000 ;;
+    # E4 at the paper's 20K episodes (10 s each: 4e6 / 2e7 / 1e8 env steps at 20 / 100 / 500 Hz),
+    # the vmapped methods that fit this CPU: e4_20k_pendulum, e4_20k_pendulum_5x, e4_20k_pendulum_25x
+    e4_20k_pendulum*) local env=${1#e4_20k_} steps=4000000
+      case $env in *_5x) steps=20000000 ;; *_25x) steps=100000000 ;; esac
+      run "$1" --env "$env" --methods tdpo,rejax_ppo --seeds 8 --env-steps "$steps" --num-evals 10 \
+        --episodes 64 ;;
     # TDPO alone at 1e7 env steps / seed on any stand-up pendulum (tdpo_long_pendulum_delay_3, …)
     tdpo_long_pendulum*) run "$1" --env "${1#tdpo_long_}" --methods tdpo --seeds 8 \
       --env-steps 10000000 --num-evals 20 ;;
