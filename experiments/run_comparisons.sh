@@ -49,6 +49,7 @@ stage() {
     e4_25x) run e4_25x --env pendulum_25x $all --env-steps 5000000 ;;
     # E4 at the paper's 20K episodes (10 s each: 4e6 / 2e7 / 1e8 env steps at 20 / 100 / 500 Hz),
     # the vmapped methods that fit this CPU: e4_20k_pendulum, e4_20k_pendulum_5x, e4_20k_pendulum_25x
+    # (Brax PPO, seeds in turn, as e4_20k_pendulum+ppo …)
     e4_20k_pendulum*) local env=${1#e4_20k_} steps=4000000
       case $env in *_5x) steps=20000000 ;; *_25x) steps=100000000 ;; esac
       run "$1" --env "$env" --methods tdpo,rejax_ppo --seeds 8 --env-steps "$steps" --num-evals 10 \
