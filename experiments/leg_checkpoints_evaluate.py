@@ -26,9 +26,10 @@ import jax
 import numpy as np
 
 from tdpo_jax import envs
+from tdpo_jax.evaluate import episode_scores
 from tdpo_jax.policy import load_policy
 from tdpo_jax.rundir.checkpoint import checkpoint_policy
-from tdpo_jax.scoring import payoff_scale, rollouts, scoring_for
+from tdpo_jax.scoring import scoring_for
 
 REFERENCE = Path("experiments/reference_agents/leg_4khz_step39997440000.npz")
 
@@ -45,20 +46,14 @@ def main() -> None:
 
     env = envs.make("leg")
     scoring = scoring_for(env, args.episodes, args.seed)
-    keys, scale = scoring.reset_keys(), payoff_scale(scoring.discount, scoring.horizon)
-    payoffs = jax.jit(
-        lambda params: (
-            rollouts(env, params, keys, scoring.horizon, scoring.discount).discounted_return
-        )
-    )
+    key = jax.random.PRNGKey(args.seed)  # the states of `evaluate --seed`
     steps = sorted(int(p.name) for p in (args.run_dir / "checkpoint").iterdir() if p.name.isdigit())
+    policies = {step: checkpoint_policy(args.run_dir / "checkpoint" / str(step)) for step in steps}
     counted = _counted_steps(args.run_dir)
     rows = []
-    for name, params in [
-        *((step, checkpoint_policy(args.run_dir / "checkpoint" / str(step))) for step in steps),
-        ("reference final agent", load_policy(REFERENCE)),
-    ]:
-        values = scale * np.asarray(payoffs(params), np.float64)
+    for name, params in [*policies.items(), ("reference final agent", load_policy(REFERENCE))]:
+        scores = episode_scores(env, params, key, args.episodes, scoring.horizon, scoring.discount)
+        values = scores["normalized_discounted_payoff"]
         row = {
             "iteration": name if isinstance(name, int) else None,
             "policy": str(name),
@@ -77,11 +72,7 @@ def main() -> None:
         )
     final = args.run_dir / "policy.npz"
     if final.is_file() and steps:  # the run's policy.npz is its last checkpoint's policy
-        same = jax.tree.map(
-            np.array_equal,
-            load_policy(final),
-            checkpoint_policy(args.run_dir / "checkpoint" / str(steps[-1])),
-        )
+        same = jax.tree.map(np.array_equal, load_policy(final), policies[steps[-1]])
         print(f"policy.npz is checkpoint {steps[-1]}'s policy: {all(jax.tree.leaves(same))}")
     args.json.write_text(
         json.dumps(

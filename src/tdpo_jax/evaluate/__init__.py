@@ -21,7 +21,7 @@ from tdpo_jax.policy import Params, check_finite, load_policy
 from tdpo_jax.rollout import RolloutResult, record_trajectory
 from tdpo_jax.scoring import env_metric, payoff_scale, rollouts
 
-__all__ = ["env_metric", "evaluate_policy", "load_for_env", "plot_episode"]
+__all__ = ["env_metric", "episode_scores", "evaluate_policy", "load_for_env", "plot_episode"]
 
 
 def evaluate_policy(
@@ -34,6 +34,35 @@ def evaluate_policy(
 ) -> dict[str, float | int]:
     """Greedy rollouts of μ_θ from `episodes` initial states; payoff and return statistics.
 
+    Args: as `episode_scores`.
+    Raises:
+      ValueError: `episodes` < 1, or a parameter is NaN or inf.
+    Returns:
+      `normalized_discounted_payoff` and `undiscounted_return` (the means over episodes of
+      `episode_scores`), each with `_std`, `_min`, `_max`, `_median` over episodes, plus
+      `episodes`, `horizon`, `discount`.
+    """
+    stats: dict[str, float | int] = {}
+    for name, values in episode_scores(env, params, key, episodes, horizon, discount).items():
+        stats[name] = float(values.mean())
+        stats[f"{name}_std"] = float(values.std())
+        stats[f"{name}_min"] = float(values.min())
+        stats[f"{name}_max"] = float(values.max())
+        stats[f"{name}_median"] = float(np.median(values))  # a few failed states move the mean
+    stats.update(episodes=episodes, horizon=horizon, discount=float(discount))
+    return stats
+
+
+def episode_scores(
+    env: Env,
+    params: Params,
+    key: jax.Array,
+    episodes: int,
+    horizon: int,
+    discount: float,
+) -> dict[str, np.ndarray]:
+    """Each episode's score of greedy rollouts of μ_θ from `episodes` initial states.
+
     Args:
       env: any Brax env with `reset`/`step` (not auto-reset).
       params: policy parameters (`tdpo_jax.policy` layout).
@@ -44,10 +73,8 @@ def evaluate_policy(
     Raises:
       ValueError: `episodes` < 1, or a parameter is NaN or inf.
     Returns:
-      `normalized_discounted_payoff` (mean over episodes of (1−γ)/(1−γ^T)·Σγ^t r_t) and
-      `undiscounted_return` (mean Σ r_t), each with `_std`, `_min`, `_max`, `_median` over
-      episodes, plus
-      `episodes`, `horizon`, `discount`.
+      [N] float64 arrays: `normalized_discounted_payoff` ((1−γ)/(1−γ^T)·Σγ^t r_t) and
+      `undiscounted_return` (Σ r_t).
     """
     if episodes < 1:
         raise ValueError(f"episodes must be ≥ 1, got {episodes}")
@@ -55,19 +82,10 @@ def evaluate_policy(
     keys = jax.random.split(key, episodes)
     result = _batched_rollout(env, horizon, params, keys, discount)
     scale = payoff_scale(discount, horizon)
-    per_episode = {
+    return {
         "normalized_discounted_payoff": scale * np.asarray(result.discounted_return, np.float64),
         "undiscounted_return": np.asarray(result.undiscounted_return, np.float64),
     }
-    stats: dict[str, float | int] = {}
-    for name, values in per_episode.items():
-        stats[name] = float(values.mean())
-        stats[f"{name}_std"] = float(values.std())
-        stats[f"{name}_min"] = float(values.min())
-        stats[f"{name}_max"] = float(values.max())
-        stats[f"{name}_median"] = float(np.median(values))  # a few failed states move the mean
-    stats.update(episodes=episodes, horizon=horizon, discount=float(discount))
-    return stats
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
