@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from tdpo_jax.iteration import TrainState
@@ -112,7 +113,7 @@ def _as_fresh(like: TrainState, restored: Any) -> TrainState:
     persistent-cache key) than the uncommitted state a new run starts from, so a resumed run
     compiled its chunk anew instead of reading the one its first call had cached (~100 s of a
     GPU with the rollout kernel)."""
-    leaves = [jax.numpy.asarray(np.asarray(leaf)) for leaf in jax.tree.leaves(restored)]
+    leaves = [jnp.asarray(np.asarray(leaf)) for leaf in jax.tree.leaves(restored)]
     return jax.tree.unflatten(jax.tree.structure(like), leaves)
 
 
