@@ -6,6 +6,8 @@
 # bounds the whole call.
 source "$(dirname "$0")/prelude.sh"
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
+# a cache an earlier call packed (kernel_cache.tgz, unpacked into KERNEL_CACHE and carried)
+[ -n "${KERNEL_CACHE:-}" ] && mkdir -p /tmp/jax_cache && cp -rn "$KERNEL_CACHE"/. /tmp/jax_cache/
 DEADLINE=$((SECONDS + ${CAMPAIGN_DEADLINE:-540}))
 capped() {  # SCRIPT LOG ARGS...: one measurement, bounded by the deadline and STAGE_CAP (s)
   local script=$1 log=$2 left=$((DEADLINE - SECONDS)); shift 2
@@ -23,17 +25,24 @@ if [ "${ONELANE_FIRST:-1}" = 1 ]; then
   # 16.3 µs a raw 504-lane step with 1 warp, against the scan's 57.2; BENCHMARKS.md). Not measured
   # then: more warps a program, the pendulum (auto keeps its scan until this says otherwise), and
   # the scan and kernel iterations in one process (the 2026-12-25 stage ran out of its cap).
+  # Fewer warps a program (TDPOConfig.rollout_warps), most telling first: 1 warp gave the raw
+  # step above, while every iteration so far ran Triton's default 4, and at 4096 lanes (8 seeds ×
+  # 504) a one-lane program's 4 warps each run the whole scalar physics, 4× the instructions. The
+  # iteration and 8 seeds in one process (the seeds' ratio is to that process's one seed).
+  STAGE_CAP=280 stage --tag onelane_1warp --envs leg --sections iteration seeds \
+    --methods kernel --rollout-block 1 --rollout-warps 1
+  STAGE_CAP=180 stage --tag onelane_2warp --envs leg --sections iteration \
+    --methods kernel --rollout-block 1 --rollout-warps 2
   STAGE_CAP=300 stage --tag onelane --envs leg --sections iteration --methods scan kernel \
     --rollout-block 1
-  # the iteration with fewer warps a program (TDPOConfig.rollout_warps): 1 warp gave the raw step
-  # above; the iteration so far ran Triton's default 4
-  for warps in 1 2; do
-    STAGE_CAP=200 stage --tag onelane_${warps}warp --envs leg --sections iteration \
-      --methods kernel --rollout-block 1 --rollout-warps $warps
-  done
   STAGE_CAP=240 stage --tag onelane --envs pendulum --sections raw --lanes 504 --variants 1x1 1x2
   STAGE_CAP=240 stage --tag onelane_warps --envs leg --sections raw --lanes 504 --variants 1x2 1x4
-  [ "${ONELANE_ONLY:-0}" = 1 ] && exit
+  if [ "${ONELANE_ONLY:-0}" = 1 ]; then
+    # the compiles back with the results (≤ 12 MiB: a later call on a fresh machine of the same
+    # card carries it as .runs/kernel_cache and sets KERNEL_CACHE=.runs/kernel_cache)
+    [ "$(du -sm /tmp/jax_cache | cut -f1)" -le 12 ] && tar czf "$OUT/kernel_cache.tgz" -C /tmp jax_cache
+    exit
+  fi
 fi
 if [ "${TIME_UNROLL_FIRST:-1}" = 1 ]; then
   # The scan's time loop with 2 or 4 steps written out per trip (TDPOConfig.scan_unroll): the
