@@ -8,6 +8,7 @@
 #     --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 \
 #     --platform manylinux_2_17_x86_64 --platform manylinux2014_x86_64 --platform manylinux1_x86_64 \
 #     -d .whl -r experiments/gpu/wheels.txt
+#   python3 experiments/gpu/slim_wheels.py .whl  # MJX's 6 MiB of test meshes out: the 64 MiB a call carries
 # then run `bash experiments/gpu/run_bench.sh` there with .whl carried; results go to $OUT.
 # The comparisons' baselines (run_e2.sh, run_session.sh) also need rejax's wheels: the same
 # command with `-d .whl_baselines -r experiments/gpu/wheels_baselines.txt`, and carry both. Where
