@@ -236,20 +236,20 @@ def rollouts(
         weight_refs = refs[: len(weights)]
         table_refs = refs[len(weights) : len(weights) + len(tables)]
         out_ref = refs[-1]
-        floats = iter(range(float_ref.shape[0]))
-        ints = iter(range(int_ref.shape[0]))
+        floats = iter(_rows_of(float_ref, sum(not i for i in is_int)))
+        ints = iter(_rows_of(int_ref, sum(is_int)))
         loaded = []
         for leaf, integer in zip(leaves, is_int, strict=True):
             if integer:
-                value = int_ref[next(ints), :]
+                value = next(ints)
                 loaded.append(value != 0 if leaf.dtype == bool else value.astype(leaf.dtype))
             else:
-                loaded.append(float_ref[next(floats), :])
+                loaded.append(next(floats))
         lane_state = jax.tree.unflatten(treedef, loaded)
-        obs = tuple(obs_ref[j, :] for j in range(obs_size))
-        times = tuple(times_ref[k, :] for k in range(num_branches))
-        offset = tuple(offsets_ref[j, :] for j in range(action_size))
-        gamma, gamma_payoff = discounts_ref[0], discounts_ref[1]
+        obs = _rows_of(obs_ref, obs_size)
+        times = _rows_of(times_ref, num_branches)
+        offset = _rows_of(offsets_ref, action_size)
+        gamma, gamma_payoff = _rows_of(discounts_ref, 2)
         hoisted = _load_policy(weight_refs, obs_size, action_size) if hoist_weights else None
         zero = jnp.zeros((block,), dtype)
         carry = (
@@ -305,8 +305,11 @@ def rollouts(
         outputs = [disc, undisc, steps.astype(dtype), *branch]
         outputs += [x for per_branch in w_obs for slot in per_branch for x in slot]
         outputs += [x for per_branch in w_act for slot in per_branch for x in slot]
+        rows = jax.lax.broadcasted_iota(jnp.int32, (out_rows, block), 0)
+        packed = jnp.full((out_rows, block), -0.0, dtype)
         for r, value in enumerate(outputs):
-            out_ref[r, :] = value
+            packed = jnp.where(rows == r, value[None, :], packed)
+        out_ref[...] = packed  # one store (see _rows_of)
 
     def lane_block(rows_: int):
         return pl.BlockSpec((rows_, block), lambda i: (0, i))
@@ -331,6 +334,19 @@ def rollouts(
         compiler_params=compiler_params,
     )(float_in, int_in, obs_in, times_in, offsets_in, discounts, *weights, *tables)
     return _unpack(out[:, :num_lanes], num_branches, window, obs_size, action_size)
+
+
+def _rows_of(ref: Any, count: int) -> tuple:
+    """The first `count` rows of a ref's block ([R, B], or [R]) as [B] vectors (or scalars), from
+    one load. Each load and store of the kernel is a memory op for Triton's coalescing pass, which
+    walks the whole kernel for every one of them: the leg's kernel with a load per state row and a
+    store per output row (~200 memory ops) spent 98 % of its Triton compile there (measured with
+    Triton's own pipeline for sm_90 on a CPU, docs/performance.md). The selects are exact: every
+    other row contributes −0.0 (x + −0.0 = x for every x, signed zeros included)."""
+    block = ref[...]
+    rows = jax.lax.broadcasted_iota(jnp.int32, block.shape, 0)
+    fill = jnp.zeros((), block.dtype) if jnp.issubdtype(block.dtype, jnp.integer) else -0.0
+    return tuple(jnp.sum(jnp.where(rows == r, block, fill), axis=0) for r in range(count))
 
 
 def _record(slots: tuple, since: jax.Array, values: tuple, window: int) -> tuple:
