@@ -19,7 +19,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT
 git rev-parse HEAD 2>/dev/null | tee "$OUT/commit.txt"
 python3 -c "import jax, mujoco; print('jax', jax.__version__, 'mujoco', mujoco.__version__)" \
   | tee -a "$OUT/nvidia_smi.txt"
-quiet() { grep --line-buffered -v -i 'warp'; }  # mujoco.mjx's "Failed to import warp" lines
+quiet() { grep --line-buffered -v -E 'Failed to import (mujoco_)?warp'; }  # mujoco.mjx's two import notices only
 # each line prefixed with the seconds since the call's script started
 stamp() { while IFS= read -r line; do printf '[%4d s] %s\n' "$SECONDS" "$line"; done; }
 # The compilation cache that travels with the run directories between calls, in .runs/jax_cache
