@@ -79,7 +79,7 @@ def kernel_tree() -> str:
     folder = Path(tdpo_jax.__file__).parent
     git = ["git", "-C", str(folder)]
     commit = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-    dirty = subprocess.run([*git, "status", "--porcelain", "."], capture_output=True, text=True)
+    dirty = subprocess.run([*git, "status", "--porcelain", "--untracked-files=no", "."], capture_output=True, text=True)
     return commit.stdout.strip() + ("+" if dirty.stdout.strip() else "")
 
 
