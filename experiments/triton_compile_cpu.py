@@ -79,7 +79,9 @@ def kernel_tree() -> str:
     folder = Path(tdpo_jax.__file__).parent
     git = ["git", "-C", str(folder)]
     commit = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-    dirty = subprocess.run([*git, "status", "--porcelain", "--untracked-files=no", "."], capture_output=True, text=True)
+    dirty = subprocess.run(
+        [*git, "status", "--porcelain", "--untracked-files=no", "."], capture_output=True, text=True
+    )
     return commit.stdout.strip() + ("+" if dirty.stdout.strip() else "")
 
 
@@ -149,8 +151,10 @@ def main() -> None:
     if args.child:
         return child(args.child, args.warps[0])
     if not args.triton_site or not Path(args.triton_site, "triton").is_dir():
-        parser.error(f"--triton-site must be a folder holding the triton package, got "
-                     f"{args.triton_site!r} (the module docstring says how to make one)")  # fmt: skip
+        parser.error(
+            f"--triton-site must be a folder holding the triton package, got "
+            f"{args.triton_site!r} (the module docstring says how to make one)"
+        )
     results = {"triton": "3.3.1 (standalone, sm_90 target)", "entries": []}
     if args.json and args.json.exists():  # earlier runs (another tree's) stay beside this one's
         results = json.loads(args.json.read_text())
@@ -164,9 +168,12 @@ def main() -> None:
                          **compile_in_child(module, warps, args.triton_site)}  # fmt: skip
                 results["entries"].append(entry)
                 top = next(iter(entry["passes_s"].items()), ("", 0.0))
-                print(f"{env_name:10} {warps:>5} {entry['load']:>5} {entry['store']:>6} "
-                      + " ".join(f"{entry['stages_s'].get(s, 0.0):6.2f}" for s in STAGES)
-                      + f" {entry['total_s']:8.2f}  {top[0]} {top[1]:.2f} s", flush=True)  # fmt: skip
+                print(
+                    f"{env_name:10} {warps:>5} {entry['load']:>5} {entry['store']:>6} "
+                    + " ".join(f"{entry['stages_s'].get(s, 0.0):6.2f}" for s in STAGES)
+                    + f" {entry['total_s']:8.2f}  {top[0]} {top[1]:.2f} s",
+                    flush=True,
+                )
                 if args.json:
                     args.json.write_text(json.dumps(results, indent=1))
 
