@@ -38,9 +38,11 @@ if [ "${ONELANE_FIRST:-1}" = 1 ]; then
   STAGE_CAP=240 stage --tag onelane --envs pendulum --sections raw --lanes 504 --variants 1x1 1x2
   STAGE_CAP=240 stage --tag onelane_warps --envs leg --sections raw --lanes 504 --variants 1x2 1x4
   if [ "${ONELANE_ONLY:-0}" = 1 ]; then
-    # the compiles back with the results (≤ 12 MiB: a later call on a fresh machine of the same
-    # card carries it as .runs/kernel_cache and sets KERNEL_CACHE=.runs/kernel_cache)
-    [ "$(du -sm /tmp/jax_cache | cut -f1)" -le 12 ] && tar czf "$OUT/kernel_cache.tgz" -C /tmp jax_cache
+    # the compiles back with the results (≤ 12 MiB), for a later call on a fresh machine of the
+    # same card: `tar xzf <files_at>/kernel_cache.tgz -C .runs` here, then carry .runs/kernel_cache
+    # and set KERNEL_CACHE=.runs/kernel_cache
+    [ "$(du -sm /tmp/jax_cache | cut -f1)" -le 12 ] && tar czf "$OUT/kernel_cache.tgz" -C /tmp \
+      --transform 's,^jax_cache,kernel_cache,' jax_cache
     exit
   fi
 fi

@@ -340,13 +340,14 @@ def _rows_of(ref: Any, count: int) -> tuple:
     """The first `count` rows of a ref's block ([R, B], or [R]) as [B] vectors (or scalars), from
     one load. Each load and store of the kernel is a memory op for Triton's coalescing pass, which
     walks the whole kernel for every one of them: the leg's kernel with a load per state row and a
-    store per output row (~200 memory ops) spent 98 % of its Triton compile there (measured with
+    store per output row (~200 memory ops) spent ~95 % of its Triton compile there (measured with
     Triton's own pipeline for sm_90 on a CPU, docs/performance.md). The selects are exact: every
     other row contributes −0.0 (x + −0.0 = x for every x, signed zeros included)."""
     block = ref[...]
     rows = jax.lax.broadcasted_iota(jnp.int32, block.shape, 0)
     fill = jnp.zeros((), block.dtype) if jnp.issubdtype(block.dtype, jnp.integer) else -0.0
-    return tuple(jnp.sum(jnp.where(rows == r, block, fill), axis=0) for r in range(count))
+    picked = (jnp.where(rows == r, block, fill) for r in range(count))
+    return tuple(jnp.sum(row, axis=0, dtype=block.dtype) for row in picked)
 
 
 def _record(slots: tuple, since: jax.Array, values: tuple, window: int) -> tuple:
