@@ -1,7 +1,7 @@
 #!/bin/bash
 # MuJoCo Warp for a device call, in parts small enough to carry (run here, at the repository root).
 #
-# warp-lang's wheel is 150 MB and a call carries 64 MiB with the working tree (~34 MiB), so the
+# warp-lang's wheel is 150 MB and a call carries 64 MiB with the working tree (~47 MiB), so the
 # packages travel as one xz tar split into PART_MB pieces, one piece per call on a warm machine:
 # ignored paths a call carried stay in the device's checkout until the machine is given back, so
 # the pieces add up there, and run_warp.sh joins them once all are present. Left out of the tar
@@ -15,7 +15,7 @@
 # running `bash experiments/gpu/run_warp.sh` (which says what is missing if a piece is).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-PART_MB=${PART_MB:-22}
+PART_MB=${PART_MB:-14}  # what fits beside the tree (47 MiB on 2026-12-25)
 WARP_LANG=${WARP_LANG:-warp-lang==1.20.1}
 MUJOCO_WARP=${MUJOCO_WARP:-mujoco-warp==4.2.0}  # runs with the device's mujoco 4.1.0 (checked here)
 work=$(mktemp -d)
