@@ -2,24 +2,17 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import jax
 import pytest
-
-SCRIPT = Path(__file__).parents[2] / "experiments" / "e8_split.py"
+from support.scripts import load_experiment
 
 
 @pytest.fixture(scope="module")
 def e8():
-    spec = importlib.util.spec_from_file_location("e8_split", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses resolve the script's annotations through it
-    spec.loader.exec_module(module)
-    return module
+    return load_experiment("e8_split.py")
 
 
 def record(method: str, seed: int, **overrides) -> dict:

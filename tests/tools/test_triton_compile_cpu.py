@@ -9,22 +9,15 @@ Triton compile itself needs the `triton` package, which the project does not dep
 
 from __future__ import annotations
 
-import importlib.util
 import sys
-from pathlib import Path
 
 import pytest
-
-SCRIPT = Path(__file__).parents[2] / "experiments" / "triton_compile_cpu.py"
+from support.scripts import load_experiment
 
 
 @pytest.fixture(scope="module")
 def script():
-    spec = importlib.util.spec_from_file_location("triton_compile_cpu", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_experiment("triton_compile_cpu.py")
 
 
 @pytest.mark.parametrize("env_name", ["leg", "pendulum"])
